@@ -1,0 +1,1 @@
+"""Pure numpy kernels on arrays: no file formats, no glTF."""
