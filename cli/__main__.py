@@ -1,0 +1,3 @@
+from toonprep_cli.main import main
+
+raise SystemExit(main())

@@ -1,0 +1,109 @@
+"""Shared pieces of every command: messages, progress, input/output conventions, safe writes.
+
+Output convention: without ``-o`` a command writes ``<stem>.toon.glb`` beside the input and prints the path;
+``--in-place`` overwrites the input (atomically); the input is otherwise never modified.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
+
+from toonprep.errors import ToonprepError
+
+if TYPE_CHECKING:
+    from toonprep.gltf import Document
+
+T = TypeVar("T")
+
+
+class UI:
+    """Messages for people: info on stdout (stderr under ``--json``), warnings on stderr, optional progress."""
+
+    def __init__(self, quiet: bool = False, verbose: bool = False, json_mode: bool = False):
+        self.quiet, self.verbose, self.json_mode = quiet, verbose, json_mode
+
+    def info(self, message: str) -> None:
+        if not self.quiet:
+            print(message, file=sys.stderr if self.json_mode else sys.stdout)
+
+    def detail(self, message: str) -> None:
+        if self.verbose and not self.quiet:
+            self.info(message)
+
+    def warn(self, message: str) -> None:
+        if not self.quiet:
+            print(f"toonprep: warning: {message}", file=sys.stderr)
+
+    def progress(self, items: Iterable[T], total: int | None = None, description: str = "") -> Iterator[T]:
+        """Iterate ``items`` with a progress bar when stdout is a terminal (and not quiet/--json)."""
+        if self.quiet or self.json_mode or not sys.stdout.isatty():
+            yield from items
+            return
+        from rich.progress import Progress
+
+        with Progress(transient=True) as bar:
+            task = bar.add_task(description, total=total)
+            for item in items:
+                yield item
+                bar.advance(task)
+
+
+def add_document_io(parser: argparse.ArgumentParser) -> None:
+    """INPUT, -o/--output, --in-place and --allow-external for commands that transform a file."""
+    parser.add_argument("input", metavar="INPUT", type=Path, help="glTF (.glb/.gltf) or OBJ/PLY/STL/OFF file")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-o", "--output", type=Path, help="output .glb or .gltf (default: INPUT's stem + .toon.glb beside it)")
+    group.add_argument("--in-place", action="store_true", help="overwrite INPUT (glTF input only)")
+    parser.add_argument(
+        "--allow-external",
+        action="store_true",
+        help="allow buffer/image URIs outside the asset's folder (absolute or ../ paths; never network)",
+    )
+
+
+def output_path(args: argparse.Namespace) -> Path:
+    """Where a transforming command writes, following the output convention."""
+    source: Path = args.input
+    if getattr(args, "in_place", False):
+        if source.suffix.lower() not in (".glb", ".gltf"):
+            raise ToonprepError("--in-place needs a .glb or .gltf input; give -o for other formats")
+        return source
+    if getattr(args, "output", None) is not None:
+        target: Path = args.output
+        if target.resolve() == source.resolve():
+            raise ToonprepError("the output is the input: use --in-place to overwrite it")
+        return target
+    return source.with_name(source.stem + ".toon.glb")
+
+
+def load_document(args: argparse.Namespace, ui: UI) -> Document:
+    """Load INPUT as a document, reporting what the loader noted (decoded compression, ...)."""
+    from toonprep.gltf import load
+
+    doc = load(args.input, allow_outside=getattr(args, "allow_external", False))
+    for note in doc.notes:
+        ui.warn(note)
+    return doc
+
+
+def save_document(doc: Document, args: argparse.Namespace, ui: UI) -> Path:
+    """Save to :func:`output_path` atomically and print the path."""
+    target = output_path(args)
+    doc.save(target)
+    ui.info(str(target))
+    return target
+
+
+def parse_floats(text: str, count: int, what: str) -> tuple[float, ...]:
+    """Parse ``"x,y,z"`` into ``count`` floats; a clear error otherwise."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ToonprepError(f"{what} must be {count} comma-separated numbers, got {text!r}") from None
+    if len(values) != count:
+        raise ToonprepError(f"{what} must be {count} comma-separated numbers, got {text!r}")
+    return values

@@ -1,0 +1,123 @@
+"""Entry point: builds the parser from the command modules and turns errors into one line and exit status 2.
+
+Exit status: 0 success, 2 bad input or refused operation (``toonprep: error: ...``), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import warnings
+from types import ModuleType
+
+from toonprep import __version__
+from toonprep.errors import ToonprepError
+
+from .common import UI
+
+#: Command modules in the order ``--help`` lists them.
+COMMAND_MODULES = [
+    "demo",
+    "inspect",
+    "bake_outline_normals",
+    "build_adjacency",
+    "extract_edges",
+    "transfer_normals",
+    "edit_normals",
+    "bake_ramp",
+    "preview",
+    "paint",
+    "run",
+]
+
+
+def _commands() -> list[ModuleType]:
+    modules = []
+    for name in COMMAND_MODULES:
+        qualified = f"{__package__}.commands.{name}"
+        try:
+            modules.append(importlib.import_module(qualified))
+        except ModuleNotFoundError as err:
+            if err.name != qualified:
+                raise
+    return modules
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, as for every other bad input
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="toonprep",
+        description="Prepare meshes for toon (cel) shading and edit the normals that drive it.",
+        epilog="Run 'toonprep COMMAND --help' for a command's options and examples.",
+    )
+    parser.add_argument("--version", action="version", version=f"toonprep {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
+    common.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    common.add_argument("-v", "--verbose", action="store_true", help="print more detail")
+    common.add_argument("--debug", action="store_true", help="show the Python traceback on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for module in _commands():
+        command = sub.add_parser(
+            module.NAME,
+            parents=[common],
+            help=module.SUMMARY,
+            description=module.SUMMARY,
+            epilog="examples:\n" + "\n".join("  " + line for line in module.EXAMPLES.strip().splitlines()),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(command)
+        command.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    ui = UI(quiet=args.quiet, verbose=args.verbose, json_mode=args.json)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            summary = args._module.run(args, ui)
+        for warning in caught:
+            if issubclass(warning.category, UserWarning) and warning.filename.find("toonprep") >= 0:
+                ui.warn(str(warning.message))
+    except ToonprepError as err:
+        if args.debug:
+            raise
+        print(f"toonprep: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("toonprep: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # a bug: still one line unless --debug
+        if args.debug:
+            raise
+        print(f"toonprep: internal error: {type(err).__name__}: {err} (rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary, indent=2, default=_jsonable))
+    return 0
+
+
+def _jsonable(value: object) -> object:
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

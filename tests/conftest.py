@@ -1,0 +1,34 @@
+"""Shared fixtures: the corpus of real models (skipped when ../shared/models is absent) and tiny built meshes."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+sys.path.insert(0, str(TESTS))  # so tests can `import validator` and `import meshes`
+
+MODELS = TESTS.parents[1] / "shared" / "models"
+CORPUS = sorted(
+    p for p in MODELS.rglob("*") if p.suffix.lower() in (".glb", ".gltf")
+) if MODELS.is_dir() else []
+
+
+def corpus_ids() -> list[str]:
+    return [str(p.relative_to(MODELS)) for p in CORPUS]
+
+
+@pytest.fixture(scope="session")
+def models_dir() -> Path:
+    if not MODELS.is_dir():
+        pytest.skip(f"real model corpus not found at {MODELS}")
+    return MODELS
+
+
+def corpus_params():
+    """pytest params for every corpus model (one skipped param when the corpus is absent)."""
+    if not CORPUS:
+        return [pytest.param(None, marks=pytest.mark.skip(reason=f"real model corpus not found at {MODELS}"))]
+    return [pytest.param(p, id=str(p.relative_to(MODELS))) for p in CORPUS]

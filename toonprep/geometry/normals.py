@@ -1,0 +1,206 @@
+"""Face normals, vertex normals and outline normals (vertex normals of the welded mesh, scattered back).
+
+Conventions: triangles are counter-clockwise seen from the front, so the face normal is
+``normalize(cross(p1 - p0, p2 - p0))``. A triangle is *degenerate* when that cross product is exactly zero (computed
+in float64; for float32 input the test is exact: it is zero exactly when the three corners are collinear).
+Degenerate triangles contribute nothing to any vertex. Weightings of a face's unit normal at a corner:
+
+* ``"angle"`` (default): the corner angle, as Blender, MikkTSpace and libigl's angle weighting do; it does not
+  depend on how a polygon was triangulated.
+* ``"area"``: the triangle area.
+* ``"uniform"``: 1 per triangle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from toonprep.errors import require
+from toonprep.geometry.weld import _as_points, _as_triangles
+
+WEIGHTINGS = ("angle", "area", "uniform")
+
+# A group whose weighted sum is shorter than this fraction of its total weight has no direction (for example the
+# front and back of a welded double-sided sheet cancel out); it falls back as documented in outline_normals.
+_CANCELLED = 1e-6
+
+
+def face_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unit normals ``(m, 3)`` float32 of the triangles ``(m, 3)`` over ``positions`` ``(n, 3)``.
+
+    ``normalize(cross(p1 - p0, p2 - p0))`` computed in float64; a degenerate triangle gets ``(0, 0, 0)``.
+    """
+    points = _as_points(positions)
+    tri = _as_triangles(triangles, points.shape[0])
+    return _face_normals(points, tri)
+
+
+def vertex_normals(
+    positions: np.ndarray,
+    triangles: np.ndarray,
+    weighting: str = "angle",
+    fallback: np.ndarray | None = None,
+) -> np.ndarray:
+    """Unit vertex normals ``(n, 3)`` float32 of an indexed triangle mesh: the weighted sum of the unit normals of
+    the non-degenerate triangles around each vertex, normalised.
+
+    Vertices that share a position but not an index are *not* averaged (see :func:`outline_normals` for that).
+    A vertex left without a direction gets one as described in :func:`outline_normals`; never NaN.
+    """
+    points = _as_points(positions)
+    n = points.shape[0]
+    return outline_normals(points, triangles, np.arange(n, dtype=np.int64), weighting, fallback)
+
+
+def outline_normals(
+    positions: np.ndarray,
+    triangles: np.ndarray,
+    groups: np.ndarray,
+    weighting: str = "angle",
+    fallback: np.ndarray | None = None,
+) -> np.ndarray:
+    """Normals of the welded mesh, scattered back to every vertex: ``(n, 3)`` float32, unit length.
+
+    ``groups`` ``(n,)`` integer in ``[0, g)`` (from :func:`toonprep.geometry.weld.weld_positions`) says which welded
+    vertex each vertex is. Every corner of every non-degenerate triangle adds the triangle's weighted unit normal to
+    its group; each group's sum is normalised and given to all its vertices, so vertices in one group (one position:
+    UV seams, hard edges, split meshes) get exactly the same direction and an inverted hull does not crack. With
+    ``groups = arange(n)`` this is :func:`vertex_normals`.
+
+    A group whose sum has no direction (no non-degenerate triangle, or a sum shorter than 1e-6 of its total weight,
+    as when the two sides of a welded double-sided sheet cancel) gives each of its vertices, in this order:
+    ``fallback[i]`` normalised (``fallback`` ``(n, 3)``, typically the vertex's own NORMAL) when it is finite and
+    non-zero; else the unit normal of the first non-degenerate triangle (in triangle order) with a corner in the
+    group; else ``(0, 0, 1)``.
+    """
+    points = _as_points(positions)
+    n = points.shape[0]
+    tri = _as_triangles(triangles, n)
+    require(weighting in WEIGHTINGS, f"normal weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
+    group = np.asarray(groups)
+    require(group.shape == (n,), f"groups must have shape ({n},), got {group.shape}")
+    require(np.issubdtype(group.dtype, np.integer), f"groups must be integers, got {group.dtype}")
+    group = group.astype(np.int64, copy=False)
+    g = int(group.max()) + 1 if n else 0
+    require(n == 0 or int(group.min()) >= 0, "groups must be >= 0")
+    if fallback is None:
+        fallback_rows = np.zeros((0, 3), dtype=np.float32)
+    else:
+        fallback_rows = np.asarray(fallback)
+        require(fallback_rows.shape == (n, 3), f"fallback must have shape ({n}, 3), got {fallback_rows.shape}")
+        fallback_rows = fallback_rows.astype(np.float64, copy=False)
+    acc, first_face = _accumulate(points, tri, group, g, WEIGHTINGS.index(weighting))
+    return _resolve(points, tri, group, acc, first_face, fallback_rows)
+
+
+@njit(cache=True)
+def _face_normals(points, tri):
+    m = tri.shape[0]
+    out = np.zeros((m, 3), dtype=np.float32)
+    for t in range(m):
+        nx, ny, nz, length = _triangle_cross(points, tri, t)
+        if length > 0.0:
+            out[t, 0] = nx / length
+            out[t, 1] = ny / length
+            out[t, 2] = nz / length
+    return out
+
+
+@njit(cache=True, inline="always")
+def _triangle_cross(points, tri, t):
+    """``cross(p1 - p0, p2 - p0)`` in float64 and its length."""
+    a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+    ux = np.float64(points[b, 0]) - points[a, 0]
+    uy = np.float64(points[b, 1]) - points[a, 1]
+    uz = np.float64(points[b, 2]) - points[a, 2]
+    vx = np.float64(points[c, 0]) - points[a, 0]
+    vy = np.float64(points[c, 1]) - points[a, 1]
+    vz = np.float64(points[c, 2]) - points[a, 2]
+    nx = uy * vz - uz * vy
+    ny = uz * vx - ux * vz
+    nz = ux * vy - uy * vx
+    return nx, ny, nz, np.sqrt(nx * nx + ny * ny + nz * nz)
+
+
+@njit(cache=True)
+def _accumulate(points, tri, group, g, mode):
+    """Per group: weighted sum of unit face normals (columns 0-2), total weight (column 3), first face touching it.
+
+    mode 0: corner angle, 1: area, 2: uniform."""
+    acc = np.zeros((g, 4), dtype=np.float64)
+    first_face = np.full(g, -1, dtype=np.int64)
+    for t in range(tri.shape[0]):
+        nx, ny, nz, length = _triangle_cross(points, tri, t)
+        if length == 0.0:
+            continue
+        nx /= length
+        ny /= length
+        nz /= length
+        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+        if mode == 0:
+            # Angle at a corner = atan2(|e1 x e2|, e1 . e2); |e1 x e2| is the same `length` at all three corners.
+            ab0 = np.float64(points[b, 0]) - points[a, 0]
+            ab1 = np.float64(points[b, 1]) - points[a, 1]
+            ab2 = np.float64(points[b, 2]) - points[a, 2]
+            ac0 = np.float64(points[c, 0]) - points[a, 0]
+            ac1 = np.float64(points[c, 1]) - points[a, 1]
+            ac2 = np.float64(points[c, 2]) - points[a, 2]
+            bc0 = ac0 - ab0
+            bc1 = ac1 - ab1
+            bc2 = ac2 - ab2
+            wa = np.arctan2(length, ab0 * ac0 + ab1 * ac1 + ab2 * ac2)
+            wb = np.arctan2(length, -(ab0 * bc0 + ab1 * bc1 + ab2 * bc2))
+            wc = max(np.pi - wa - wb, 0.0)
+        elif mode == 1:
+            wa = wb = wc = 0.5 * length
+        else:
+            wa = wb = wc = 1.0
+        for v, w in ((a, wa), (b, wb), (c, wc)):
+            k = group[v]
+            acc[k, 0] += w * nx
+            acc[k, 1] += w * ny
+            acc[k, 2] += w * nz
+            acc[k, 3] += w
+            if first_face[k] < 0:
+                first_face[k] = t
+    return acc, first_face
+
+
+@njit(cache=True)
+def _resolve(points, tri, group, acc, first_face, fallback):
+    """Normalise each group's sum and scatter it to the vertices, applying the documented fallbacks."""
+    g = acc.shape[0]
+    direction = np.zeros((g, 3), dtype=np.float32)
+    defined = np.zeros(g, dtype=np.bool_)
+    for k in range(g):
+        length = np.sqrt(acc[k, 0] ** 2 + acc[k, 1] ** 2 + acc[k, 2] ** 2)
+        if length > _CANCELLED * acc[k, 3]:
+            direction[k, 0] = acc[k, 0] / length
+            direction[k, 1] = acc[k, 1] / length
+            direction[k, 2] = acc[k, 2] / length
+            defined[k] = True
+        elif first_face[k] >= 0:
+            nx, ny, nz, flen = _triangle_cross(points, tri, first_face[k])
+            direction[k, 0] = nx / flen
+            direction[k, 1] = ny / flen
+            direction[k, 2] = nz / flen
+        else:
+            direction[k, 2] = 1.0
+    n = group.shape[0]
+    out = np.empty((n, 3), dtype=np.float32)
+    has_fallback = fallback.shape[0] == n
+    for i in range(n):
+        k = group[i]
+        if not defined[k] and has_fallback:
+            fx, fy, fz = fallback[i, 0], fallback[i, 1], fallback[i, 2]
+            flen = np.sqrt(fx * fx + fy * fy + fz * fz)
+            if flen > 0.0 and np.isfinite(flen):
+                out[i, 0] = fx / flen
+                out[i, 1] = fy / flen
+                out[i, 2] = fz / flen
+                continue
+        out[i, 0] = direction[k, 0]
+        out[i, 1] = direction[k, 1]
+        out[i, 2] = direction[k, 2]
+    return out

@@ -1,0 +1,228 @@
+"""Weld vertices that share a position: exact (bit patterns) or within a distance tolerance.
+
+The result is a *grouping*, not a new mesh: ``group_of_vertex[i]`` names the welded vertex that vertex ``i`` belongs
+to. Kernels that want "the mesh as if welded" (outline normals, adjacency) take the grouping and scatter their result
+back, so the caller's vertex layout (UV seams, split normals) is never changed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from toonprep.errors import ToonprepError, require
+
+
+def weld_positions(
+    positions: np.ndarray,
+    tolerance: float = 0.0,
+    triangles: np.ndarray | None = None,
+) -> tuple[np.ndarray, int]:
+    """Group vertices that share a position; return ``(group_of_vertex (n,) int64 in [0, g), g)``.
+
+    ``positions`` is ``(n, 3)`` real (float32 is compared as float32, anything else as float64); non-finite values are
+    refused. Group ids are numbered by first occurrence: vertex 0 is in group 0 and each new group gets the next id in
+    vertex order, so the result is deterministic and ``positions[first vertex of each group]`` is a welded mesh.
+
+    * ``tolerance == 0`` (default): exact weld. Two vertices are welded when their coordinates are bit-identical after
+      ``-0.0`` is replaced by ``+0.0``. Hash table on the bit patterns, O(n).
+    * ``tolerance = D > 0`` (model units): vertices at Euclidean distance ``<= D`` are welded, and welding is
+      transitive (connected components of the "within D" graph), so a group may be wider than D along a chain of
+      close points. Pairs come from a KD-tree, so there is no grid and no split at cell borders.
+
+    With ``triangles`` ``(m, 3)`` integer, two *different* corners of one triangle never end up in the same group
+    (a triangle that repeats an index is ignored for this rule). Candidate welds are then taken one at a time —
+    tolerance: pairs in order of increasing distance, ties by ``(i, j)``; exact: each vertex with the first vertex
+    of its position, in vertex order — and a weld is refused when the two groups together would hold two corners of
+    one triangle. So every group is connected by accepted welds, and two vertices within the tolerance that stay
+    apart were kept apart by that rule. Without conflicts the result equals the unconstrained weld.
+    """
+    points = _as_points(positions)
+    tolerance = float(tolerance)
+    require(np.isfinite(tolerance) and tolerance >= 0.0, f"weld tolerance must be a finite number >= 0, got {tolerance}")
+    n = points.shape[0]
+    tri = None if triangles is None else _as_triangles(triangles, n)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), 0
+
+    if tolerance == 0.0:
+        group, g = exact_row_groups(points)
+        if tri is None or not _has_conflict(group, tri):
+            return group, g
+        # Constrained: each vertex proposes a weld with the first vertex of its exact position.
+        first = np.full(g, n, dtype=np.int64)
+        np.minimum.at(first, group, np.arange(n, dtype=np.int64))
+        edge_a = first[group]
+        others = np.flatnonzero(edge_a != np.arange(n))
+        edge_a, edge_b = edge_a[others], others
+    else:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray").astype(np.int64, copy=False)
+        edge_a, edge_b = pairs[:, 0], pairs[:, 1]
+        if tri is not None:
+            d2 = np.square(points[edge_a].astype(np.float64) - points[edge_b]).sum(axis=1)
+            order = np.lexsort((edge_b, edge_a, d2))
+            edge_a, edge_b = edge_a[order], edge_b[order]
+
+    if tri is None:
+        root = _union_edges(n, edge_a, edge_b, np.zeros((0, 3), np.int64), np.zeros(n + 1, np.int64),
+                            np.zeros(0, np.int64), False)
+    else:
+        offsets, corner_triangle = _vertex_triangles(tri, n)
+        root = _union_edges(n, edge_a, edge_b, tri, offsets, corner_triangle, True)
+    return _first_occurrence_labels(root)
+
+
+def exact_row_groups(rows: np.ndarray) -> tuple[np.ndarray, int]:
+    """Group identical rows of a finite real ``(n, k)`` array; return ``(group (n,) int64, g)``, ids by first occurrence.
+
+    Rows are compared bit for bit after ``-0.0`` becomes ``+0.0`` (float32 as float32, other dtypes as float64).
+    Used by :func:`weld_positions` and for "same vertex" tests on wider rows (position + normal + uv).
+    """
+    rows = np.asarray(rows)
+    require(rows.ndim == 2, f"expected an (n, k) array, got shape {rows.shape}")
+    dtype = np.float32 if rows.dtype == np.float32 else np.float64
+    canonical = np.ascontiguousarray(rows, dtype=dtype) + dtype(0.0)  # -0.0 + 0.0 == +0.0
+    words = canonical.view(np.uint32 if dtype == np.float32 else np.uint64)
+    return _hash_groups(words)
+
+
+def _as_points(positions: np.ndarray) -> np.ndarray:
+    points = np.asarray(positions)
+    require(points.ndim == 2 and points.shape[1] == 3, f"positions must have shape (n, 3), got {points.shape}")
+    require(np.issubdtype(points.dtype, np.number) and not np.iscomplexobj(points), "positions must be real numbers")
+    if points.dtype != np.float32:
+        points = points.astype(np.float64, copy=False)
+    require(bool(np.isfinite(points).all()), "positions contain NaN or infinite values")
+    return points
+
+
+def _as_triangles(triangles: np.ndarray, n: int) -> np.ndarray:
+    tri = np.asarray(triangles)
+    require(tri.ndim == 2 and tri.shape[1] == 3, f"triangles must have shape (m, 3), got {tri.shape}")
+    require(np.issubdtype(tri.dtype, np.integer), f"triangle indices must be integers, got {tri.dtype}")
+    if tri.size and (int(tri.min()) < 0 or int(tri.max()) >= n):
+        raise ToonprepError(f"triangle indices must lie in [0, {n}), got [{int(tri.min())}, {int(tri.max())}]")
+    return tri.astype(np.int64, copy=False)
+
+
+def _has_conflict(group: np.ndarray, tri: np.ndarray) -> bool:
+    """True when some triangle has two different corners in the same group."""
+    g = group[tri]
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        if np.any((g[:, a] == g[:, b]) & (tri[:, a] != tri[:, b])):
+            return True
+    return False
+
+
+def _vertex_triangles(tri: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR of the triangles around each vertex: ``corner_triangle[offsets[v]:offsets[v+1]]``."""
+    corners = tri.reshape(-1)
+    order = np.argsort(corners, kind="stable")
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(corners, minlength=n), out=offsets[1:])
+    return offsets, order // 3
+
+
+@njit(cache=True)
+def _hash_groups(words):
+    """Open-addressing (linear probing) hash of each row of unsigned words; groups numbered by first occurrence."""
+    n, k = words.shape
+    capacity = 16
+    while capacity < 2 * n:
+        capacity *= 2
+    mask = np.uint64(capacity - 1)
+    table = np.full(capacity, -1, dtype=np.int32)  # slot -> group id
+    representative = np.empty((n, k), dtype=words.dtype)  # group id -> its row, filled in id order
+    group = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        h = np.uint64(0x9E3779B97F4A7C15)
+        for j in range(k):
+            h = (h ^ np.uint64(words[i, j])) * np.uint64(0x100000001B3)
+        h ^= h >> np.uint64(33)
+        h *= np.uint64(0xFF51AFD7ED558CCD)
+        h ^= h >> np.uint64(33)
+        slot = h & mask
+        while True:
+            gid = table[slot]
+            if gid < 0:
+                table[slot] = count
+                representative[count] = words[i]
+                group[i] = count
+                count += 1
+                break
+            same = True
+            for j in range(k):
+                if representative[gid, j] != words[i, j]:
+                    same = False
+                    break
+            if same:
+                group[i] = gid
+                break
+            slot = (slot + np.uint64(1)) & mask
+    return group, count
+
+
+@njit(cache=True)
+def _find(parent, v):
+    while parent[v] != v:
+        parent[v] = parent[parent[v]]
+        v = parent[v]
+    return v
+
+
+@njit(cache=True)
+def _union_edges(n, edge_a, edge_b, triangles, offsets, corner_triangle, constrained):
+    """Union-find over the edges in the given order; with ``constrained`` a union is refused when the two sets
+    together would hold two different corners of one triangle. Returns the root of every vertex."""
+    parent = np.arange(n)
+    size = np.ones(n, dtype=np.int64)
+    head = np.arange(n)  # members of a set: linked list head[root] -> next_member[...] -> -1
+    tail = np.arange(n)
+    next_member = np.full(n, -1, dtype=np.int64)
+    for e in range(edge_a.shape[0]):
+        ra = _find(parent, edge_a[e])
+        rb = _find(parent, edge_b[e])
+        if ra == rb:
+            continue
+        if size[ra] < size[rb]:
+            ra, rb = rb, ra
+        if constrained:
+            conflict = False
+            v = head[rb]
+            while v >= 0 and not conflict:
+                for c in range(offsets[v], offsets[v + 1]):
+                    t = corner_triangle[c]
+                    for k in range(3):
+                        w = triangles[t, k]
+                        if w != v and _find(parent, w) == ra:
+                            conflict = True
+                v = next_member[v]
+            if conflict:
+                continue
+        parent[rb] = ra
+        size[ra] += size[rb]
+        next_member[tail[ra]] = head[rb]
+        tail[ra] = tail[rb]
+    root = np.empty(n, dtype=np.int64)
+    for v in range(n):
+        root[v] = _find(parent, v)
+    return root
+
+
+@njit(cache=True)
+def _first_occurrence_labels(labels):
+    """Renumber arbitrary labels in [0, n) so that ids appear in order of first occurrence."""
+    n = labels.shape[0]
+    new_id = np.full(n, -1, dtype=np.int64)
+    out = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        label = labels[i]
+        if new_id[label] < 0:
+            new_id[label] = count
+            count += 1
+        out[i] = new_id[label]
+    return out, count

@@ -1,0 +1,630 @@
+"""The lossless glTF 2.0 document.
+
+A :class:`Document` owns the glTF JSON as plain dicts and lists, the bytes of every buffer exactly as read, and
+the bytes of the buffer views toonprep itself adds ("owned" views, named ``"toonprep"``). Loading and saving
+with no edit gives equal JSON and, for .glb, the same BIN bytes. New data never rewrites existing bytes: owned
+views are appended after the original data when saving. Owned views and accessors that nothing references any
+more are dropped on save, and a file written by toonprep has its owned views lifted back out on load, so running
+a step twice gives the same file as running it once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .. import __version__
+from ..errors import ToonprepError
+from . import accessors as acc
+from . import container
+
+if TYPE_CHECKING:
+    from .primitives import Primitive
+
+OWNED = "toonprep"
+#: Extensions whose presence in ``extensionsRequired`` toonprep can honour (decode or pass through untouched).
+SUPPORTED_REQUIRED = {
+    "KHR_draco_mesh_compression",
+    "EXT_meshopt_compression",
+    "KHR_mesh_quantization",
+    "KHR_texture_transform",
+    "KHR_texture_basisu",
+    "EXT_texture_webp",
+    "EXT_texture_avif",
+    "KHR_materials_unlit",
+    "KHR_materials_emissive_strength",
+    "KHR_materials_pbrSpecularGlossiness",
+    "KHR_lights_punctual",
+    "EXT_mesh_gpu_instancing",
+}
+DEFAULT_SIZE_LIMIT = 4 << 30
+
+
+class Document:
+    """A glTF asset: ``json`` (plain dicts), buffer bytes, owned views, and where it came from."""
+
+    def __init__(self, gltf: dict[str, Any], buffers: list[bytes], base_dir: Path, source: Path | None = None):
+        self.json: dict[str, Any] = gltf
+        self.buffers: list[bytes] = buffers
+        self.base_dir = base_dir
+        self.source = source
+        self.allow_outside = False
+        self.notes: list[str] = []  # things the user should hear about (decoded compression, ...)
+        self._owned: dict[int, bytes] = {}
+
+    # ----------------------------------------------------------------------------------------------- loading
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], *, allow_outside: bool = False) -> Document:
+        """Load a .glb or .gltf file; any problem with the input is a :class:`ToonprepError`."""
+        path = Path(path)
+        try:
+            data = path.read_bytes()
+        except OSError as err:
+            raise ToonprepError(f"cannot read {str(path)!r}: {err.strerror}") from None
+        if not data:
+            raise ToonprepError(f"{path.name} is empty: not a glTF file")
+        binary = None
+        if data[:4] == container.GLB_MAGIC:
+            gltf, binary = container.parse_glb(data)
+        elif data.lstrip()[:1] == b"{" or data[:3] == b"\xef\xbb\xbf":
+            gltf = container.parse_json(data)
+        else:
+            raise ToonprepError(f"{path.name} is not a glTF file (neither GLB magic nor JSON)")
+        doc = cls(gltf, [], path.parent, path)
+        doc.allow_outside = allow_outside
+        doc._check_structure()
+        doc._load_buffers(binary, limit=max(DEFAULT_SIZE_LIMIT, 4 * len(data)))
+        doc._check_views_and_accessors(file_size=len(data))
+        doc._lift_owned_views()
+        from .compression import decode_compression
+
+        decode_compression(doc)
+        return doc
+
+    def _check_structure(self) -> None:
+        for key in ("buffers", "bufferViews", "accessors", "meshes", "nodes", "scenes", "images", "materials"):
+            if key in self.json and not isinstance(self.json[key], list):
+                raise ToonprepError(f"glTF JSON '{key}' must be an array")
+            for i, item in enumerate(self.json.get(key, [])):
+                if not isinstance(item, dict):
+                    raise ToonprepError(f"{key}[{i}] must be an object")
+        unsupported = sorted(set(self.json.get("extensionsRequired", [])) - SUPPORTED_REQUIRED)
+        if unsupported:
+            raise ToonprepError(
+                f"the file requires extension(s) toonprep cannot honour: {', '.join(unsupported)}"
+            )
+
+    def _load_buffers(self, binary: bytes | None, limit: int) -> None:
+        for i, buffer in enumerate(self.json.get("buffers", [])):
+            declared = buffer.get("byteLength")
+            if not isinstance(declared, int) or declared < 0:
+                raise ToonprepError(f"buffer {i} has no valid byteLength")
+            uri = buffer.get("uri")
+            if uri is None:
+                if i != 0 or binary is None:
+                    if buffer.get("extensions", {}).get("EXT_meshopt_compression", {}).get("fallback"):
+                        self.buffers.append(b"")  # placeholder; only compressed views point at it
+                        continue
+                    raise ToonprepError(f"buffer {i} has no uri and there is no GLB BIN chunk for it")
+                data = binary
+            else:
+                if not isinstance(uri, str):
+                    raise ToonprepError(f"buffer {i} uri must be a string")
+                data = container.read_uri(uri, self.base_dir, self.allow_outside, limit)
+            if declared > len(data):
+                raise ToonprepError(f"buffer {i} declares {declared} bytes but only {len(data)} are present")
+            self.buffers.append(data)
+
+    def _check_views_and_accessors(self, file_size: int) -> None:
+        views = self.json.get("bufferViews", [])
+        for i, view in enumerate(views):
+            b, offset, length = view.get("buffer"), view.get("byteOffset", 0), view.get("byteLength")
+            if not isinstance(b, int) or not 0 <= b < len(self.buffers):
+                raise ToonprepError(f"bufferView {i} names buffer {b!r}, which does not exist")
+            if not isinstance(length, int) or not isinstance(offset, int) or offset < 0 or length < 0:
+                raise ToonprepError(f"bufferView {i} has an invalid byteOffset or byteLength")
+            compressed = "EXT_meshopt_compression" in view.get("extensions", {})
+            if not compressed and offset + length > len(self.buffers[b]):
+                raise ToonprepError(f"bufferView {i} reads past the end of buffer {b}")
+        zero_limit = max(64 << 20, 64 * file_size)
+        for i, accessor in enumerate(self.json.get("accessors", [])):
+            self._check_accessor(i, accessor, views, zero_limit)
+
+    def _check_accessor(self, i: int, accessor: dict[str, Any], views: list[Any], zero_limit: int) -> None:
+        layout = acc.layout_of(accessor)
+        count = accessor.get("count")
+        if not isinstance(count, int) or count < 0:
+            raise ToonprepError(f"accessor {i} has an invalid count")
+        view_index = accessor.get("bufferView")
+        if view_index is None:
+            if count * layout.element_bytes > zero_limit:
+                raise ToonprepError(f"accessor {i} declares {count} elements, far more than the file can hold")
+        else:
+            if not isinstance(view_index, int) or not 0 <= view_index < len(views):
+                raise ToonprepError(f"accessor {i} names bufferView {view_index!r}, which does not exist")
+            view = views[view_index]
+            stride = view.get("byteStride") or layout.element_bytes
+            offset = accessor.get("byteOffset", 0)
+            needed = offset + (stride * (count - 1) + layout.element_bytes if count else 0)
+            if needed > view.get("byteLength", 0):
+                raise ToonprepError(f"accessor {i} reads past the end of bufferView {view_index}")
+        sparse = accessor.get("sparse")
+        if sparse is not None:
+            scount = sparse.get("count")
+            if not isinstance(scount, int) or not 0 < scount <= count:
+                raise ToonprepError(f"accessor {i} has an invalid sparse count")
+            for part, size in (("indices", None), ("values", layout.element_bytes)):
+                ref = sparse.get(part, {})
+                v = ref.get("bufferView")
+                if not isinstance(v, int) or not 0 <= v < len(views):
+                    raise ToonprepError(f"accessor {i} sparse {part} names a missing bufferView")
+                if size is None:
+                    ctype = ref.get("componentType")
+                    if ctype not in (5121, 5123, 5125):
+                        raise ToonprepError(f"accessor {i} sparse indices have invalid componentType {ctype!r}")
+                    size = acc.COMPONENT_DTYPES[ctype].itemsize
+                if ref.get("byteOffset", 0) + scount * size > views[v].get("byteLength", 0):
+                    raise ToonprepError(f"accessor {i} sparse {part} read past the end of bufferView {v}")
+
+    def _lift_owned_views(self) -> None:
+        """Take the bytes of views a previous toonprep run wrote out of their buffer, and drop its buffer."""
+        views = self.json.get("bufferViews", [])
+        owned = [i for i, v in enumerate(views) if v.get("name") == OWNED]
+        for i in owned:
+            self._owned[i] = bytes(self.view_bytes(i))
+        for b in range(len(self.buffers)):
+            mine = [views[i] for i in owned if views[i]["buffer"] == b]
+            if not mine:
+                continue
+            start = min(v.get("byteOffset", 0) for v in mine)
+            others_end = max(
+                (v.get("byteOffset", 0) + v["byteLength"] for v in views if v.get("name") != OWNED and v["buffer"] == b),
+                default=0,
+            )
+            if others_end <= start:
+                self.buffers[b] = self.buffers[b][:start]
+        toonprep_buffers = [
+            b
+            for b, buffer in enumerate(self.json.get("buffers", []))
+            if buffer.get("name") == OWNED and all(v.get("name") == OWNED for v in views if v["buffer"] == b)
+        ]
+        for b in reversed(toonprep_buffers):
+            self._remove_buffer(b)
+
+    # ----------------------------------------------------------------------------------------------- reading
+    def view_bytes(self, index: int) -> memoryview:
+        """The bytes of bufferView ``index`` (owned views included)."""
+        if index in self._owned:
+            return memoryview(self._owned[index])
+        view = self.json["bufferViews"][index]
+        data = self.buffers[view["buffer"]]
+        offset = view.get("byteOffset", 0)
+        return memoryview(data)[offset : offset + view["byteLength"]]
+
+    def read_accessor(self, index: int) -> np.ndarray:
+        """Decode accessor ``index`` to a new numpy array (see :mod:`toonprep.gltf.accessors` for conventions)."""
+        accessors = self.json.get("accessors", [])
+        if not isinstance(index, int) or not 0 <= index < len(accessors):
+            raise ToonprepError(f"accessor {index!r} does not exist")
+        accessor = accessors[index]
+        layout = acc.layout_of(accessor)
+        count = accessor["count"]
+        view_index = accessor.get("bufferView")
+        if view_index is None:
+            values = np.zeros((count, *layout.shape), dtype=layout.dtype)
+        else:
+            stride = self.json["bufferViews"][view_index].get("byteStride") or layout.element_bytes
+            try:
+                values = acc.read_elements(
+                    self.view_bytes(view_index), accessor.get("byteOffset", 0), count, stride, layout
+                )
+            except ToonprepError as err:
+                raise ToonprepError(f"accessor {index} {err}") from None
+        sparse = accessor.get("sparse")
+        if sparse is not None:
+            values = self._apply_sparse(index, values, sparse, layout)
+        if accessor.get("normalized") and layout.dtype.kind in "iu":
+            return acc.normalize_to_float(values)
+        return values
+
+    def _apply_sparse(self, index: int, values: np.ndarray, sparse: dict[str, Any], layout: acc.Layout) -> np.ndarray:
+        count = sparse["count"]
+        ind = sparse["indices"]
+        idx_layout = acc.Layout(acc.COMPONENT_DTYPES[ind["componentType"]], (), 0, 0)
+        idx_layout = acc.Layout(idx_layout.dtype, (), idx_layout.dtype.itemsize, idx_layout.dtype.itemsize)
+        positions = acc.read_elements(
+            self.view_bytes(ind["bufferView"]), ind.get("byteOffset", 0), count, idx_layout.element_bytes, idx_layout
+        ).astype(np.int64)
+        if positions.size and (positions.min() < 0 or positions.max() >= values.shape[0]):
+            raise ToonprepError(f"accessor {index} sparse indices point outside the accessor")
+        val = sparse["values"]
+        replacement = acc.read_elements(
+            self.view_bytes(val["bufferView"]), val.get("byteOffset", 0), count, layout.element_bytes, layout
+        )
+        values = values.copy()
+        values[positions] = replacement
+        return values
+
+    def image_bytes(self, index: int) -> tuple[bytes, str | None]:
+        """The encoded bytes and mime type of image ``index`` (buffer view, data URI or file)."""
+        image = self.json["images"][index]
+        if "bufferView" in image:
+            return bytes(self.view_bytes(image["bufferView"])), image.get("mimeType")
+        uri = image.get("uri")
+        if not isinstance(uri, str):
+            raise ToonprepError(f"image {index} has neither bufferView nor uri")
+        if uri.startswith("data:"):
+            return container.decode_data_uri(uri)
+        return container.read_uri(uri, self.base_dir, self.allow_outside), image.get("mimeType")
+
+    def primitives(self, triangles_only: bool = True) -> list[Primitive]:
+        """Views of every primitive (by default only triangle primitives), in file order."""
+        from .primitives import iter_primitives
+
+        return list(iter_primitives(self, triangles_only))
+
+    # ----------------------------------------------------------------------------------------------- writing
+    def add_buffer_view(self, data: bytes, *, target: int | None = None, byte_stride: int | None = None) -> int:
+        """Add an owned bufferView holding ``data``; returns its index. Placed in a buffer when saving."""
+        view: dict[str, Any] = {"buffer": 0, "byteOffset": 0, "byteLength": len(data), "name": OWNED}
+        if byte_stride is not None:
+            view["byteStride"] = byte_stride
+        if target is not None:
+            view["target"] = target
+        views = self.json.setdefault("bufferViews", [])
+        views.append(view)
+        self._owned[len(views) - 1] = bytes(data)
+        return len(views) - 1
+
+    def add_accessor(
+        self,
+        values: np.ndarray,
+        *,
+        component_type: int | None = None,
+        normalized: bool = False,
+        accessor_type: str | None = None,
+        target: int | None = None,
+        bounds: bool = False,
+    ) -> int:
+        """Write ``values`` as a new accessor in a new owned bufferView; returns the accessor index.
+
+        ``values`` has shape (n,), (n, k) or (n, r, c). ``component_type`` defaults to the array's dtype
+        (float64 is written as FLOAT). With ``normalized`` float input is quantized (round to nearest).
+        ``target`` 34962 marks vertex attributes (elements padded to 4 bytes), 34963 indices.
+        ``bounds`` writes ``min``/``max`` (required for POSITION).
+        """
+        values = np.asarray(values)
+        if component_type is None:
+            dtype = np.dtype("<f4") if values.dtype.kind == "f" else values.dtype.newbyteorder("<")
+            component_type = acc.COMPONENT_TYPES[np.dtype(dtype)]
+        dtype = acc.COMPONENT_DTYPES[component_type]
+        if normalized and values.dtype.kind == "f":
+            values = acc.quantize_normalized(values, dtype)
+        else:
+            if values.dtype.kind == "f" and dtype.kind == "f" and not np.isfinite(values).all():
+                raise ToonprepError("refusing to write NaN or infinite values into the file")
+            values = values.astype(dtype, copy=False)
+        if accessor_type is None:
+            accessor_type = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}[1 if values.ndim == 1 else values.shape[1]]
+        layout = acc.layout_of({"componentType": component_type, "type": accessor_type})
+        stride = acc.element_stride(layout, target == acc.TARGET_ARRAY_BUFFER)
+        data = acc.pack_elements(values, layout, stride)
+        view = self.add_buffer_view(
+            data, target=target, byte_stride=stride if stride != layout.element_bytes else None
+        )
+        accessor: dict[str, Any] = {
+            "bufferView": view,
+            "componentType": component_type,
+            "count": int(values.shape[0]),
+            "type": accessor_type,
+        }
+        if normalized:
+            accessor["normalized"] = True
+        if bounds:
+            accessor["min"], accessor["max"] = acc.value_bounds(values)
+        accessors = self.json.setdefault("accessors", [])
+        accessors.append(accessor)
+        return len(accessors) - 1
+
+    def use_extension(self, name: str, required: bool = False) -> None:
+        """List ``name`` in extensionsUsed (and extensionsRequired when ``required``)."""
+        keys = ["extensionsUsed"] + (["extensionsRequired"] if required else [])
+        for key in keys:
+            names = self.json.setdefault(key, [])
+            if name not in names:
+                names.append(name)
+
+    def drop_extension(self, name: str) -> None:
+        """Remove ``name`` from extensionsUsed/extensionsRequired (the lists themselves go when empty)."""
+        for key in ("extensionsUsed", "extensionsRequired"):
+            names = self.json.get(key)
+            if names and name in names:
+                names.remove(name)
+                if not names:
+                    del self.json[key]
+
+    def record_step(self, name: str, options: dict[str, Any]) -> None:
+        """Record in ``asset.extras.toonprep`` that step ``name`` ran with ``options``; a rerun replaces it."""
+        asset = self.json.setdefault("asset", {"version": "2.0"})
+        extras = asset.setdefault("extras", {})
+        if not isinstance(extras, dict):
+            raise ToonprepError("asset.extras is not an object: cannot record toonprep's steps")
+        record = extras.setdefault("toonprep", {})
+        record["version"] = __version__
+        steps = [s for s in record.get("steps", []) if s.get("name") != name]
+        steps.append({"name": name, "options": options})
+        record["steps"] = steps
+
+    def recorded_steps(self) -> list[dict[str, Any]]:
+        """The steps recorded in ``asset.extras.toonprep`` (empty when none)."""
+        extras = self.json.get("asset", {}).get("extras")
+        if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
+            return list(extras["toonprep"].get("steps", []))
+        return []
+
+    # ----------------------------------------------------------------------------------------------- pruning
+    def collect_garbage(self) -> None:
+        """Drop owned accessors and owned bufferViews that nothing references any more."""
+        used = {value for _, _, value in _accessor_refs(self.json)}
+        dead = [
+            i
+            for i, a in enumerate(self.json.get("accessors", []))
+            if i not in used and a.get("bufferView") in self._owned
+        ]
+        self._remove_accessors(set(dead))
+        used_views = {value for _, _, value in _view_refs(self.json)}
+        self.remove_buffer_views({i for i in self._owned if i not in used_views})
+
+    def _remove_accessors(self, dead: set[int]) -> None:
+        if not dead:
+            return
+        mapping = _compaction(len(self.json["accessors"]), dead)
+        self.json["accessors"] = [a for i, a in enumerate(self.json["accessors"]) if i not in dead]
+        for holder, key, value in list(_accessor_refs(self.json)):
+            holder[key] = mapping[value]
+
+    def remove_buffer_views(self, dead: set[int]) -> None:
+        """Delete bufferViews ``dead`` (nothing may reference them) and renumber every reference."""
+        if not dead:
+            return
+        mapping = _compaction(len(self.json["bufferViews"]), dead)
+        self.json["bufferViews"] = [v for i, v in enumerate(self.json["bufferViews"]) if i not in dead]
+        for holder, key, value in list(_view_refs(self.json)):
+            holder[key] = mapping[value]
+        self._owned = {mapping[i]: data for i, data in self._owned.items() if i not in dead}
+
+    def _remove_buffer(self, index: int) -> None:
+        del self.json["buffers"][index]
+        del self.buffers[index]
+        for view in self.json.get("bufferViews", []):
+            if view["buffer"] > index:
+                view["buffer"] -= 1
+        if not self.json["buffers"]:
+            del self.json["buffers"]
+
+    # ----------------------------------------------------------------------------------------------- saving
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the document to ``path`` (.glb or .gltf by suffix) atomically: temp file, then rename.
+
+        Files the .gltf references (external buffers, images) are copied when the output folder differs.
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix not in (".glb", ".gltf"):
+            raise ToonprepError(f"output must end in .glb or .gltf, not {path.name!r}")
+        self.collect_garbage()
+        files = self._assemble(path, binary_container=suffix == ".glb")
+        for target, data in files.items():
+            write_atomic(target, data)
+        return path
+
+    def to_glb(self) -> bytes:
+        """The document as GLB bytes (what :meth:`save` writes for a .glb path)."""
+        self.collect_garbage()
+        gltf, binary, _ = self._layout(binary_container=True, stem="out")
+        return container.build_glb(gltf, binary)
+
+    def _assemble(self, path: Path, binary_container: bool) -> dict[Path, bytes]:
+        gltf, binary, extra = self._layout(binary_container, path.stem)
+        files: dict[Path, bytes] = {}
+        for uri, data in extra.items():
+            files[path.parent / uri] = data
+        self._copy_referenced_files(gltf, path.parent, files)
+        files[path] = (
+            container.build_glb(gltf, binary) if binary_container else container.dump_json(gltf, indent=2) + b"\n"
+        )
+        return files
+
+    def _layout(self, binary_container: bool, stem: str) -> tuple[dict[str, Any], bytes | None, dict[str, bytes]]:
+        """Place owned views in buffers; returns (json, GLB BIN bytes or None, new external files by uri)."""
+        gltf = copy.deepcopy(self.json)
+        buffers = list(self.buffers)
+        extra: dict[str, bytes] = {}
+        views = gltf.get("bufferViews", [])
+        buffer_json = gltf.get("buffers", [])
+        if binary_container and buffer_json and "uri" in buffer_json[0]:
+            buffers, buffer_json = _merge_buffers(buffers, buffer_json, views)
+            gltf["buffers"] = buffer_json
+        if self._owned:
+            if binary_container:
+                host = 0
+                if not buffer_json:
+                    buffer_json.append({"byteLength": 0})
+                    gltf["buffers"] = buffer_json
+                    buffers.append(b"")
+            else:
+                host = len(buffer_json)
+                buffer_json.append({"byteLength": 0, "name": OWNED})
+                gltf["buffers"] = buffer_json
+                buffers.append(b"")
+            chunks = [buffers[host]]
+            end = len(buffers[host])
+            for index in sorted(self._owned):
+                data = self._owned[index]
+                pad = -end % 4
+                chunks.append(b"\0" * pad)
+                end += pad
+                views[index].update(buffer=host, byteOffset=end, byteLength=len(data))
+                chunks.append(data)
+                end += len(data)
+            buffers[host] = b"".join(chunks)
+            buffer_json[host]["byteLength"] = end
+            if not binary_container:
+                embedded = all(str(b.get("uri", "")).startswith("data:") for b in buffer_json[:host])
+                buffer_json[host]["uri"] = (
+                    container.encode_data_uri(buffers[host]) if embedded and host else f"{stem}.toonprep.bin"
+                )
+        for view in views:
+            if view.get("name") == OWNED and view.get("byteOffset") == 0:
+                del view["byteOffset"]  # default value: keep the JSON minimal
+        binary = None
+        if binary_container:
+            if buffer_json:
+                binary = buffers[0]
+        for b, buffer in enumerate(buffer_json):
+            uri = buffer.get("uri")
+            if binary_container and b == 0:
+                continue
+            if uri is None:
+                buffer["uri"] = f"{stem}.bin" if b == 0 else f"{stem}_{b}.bin"
+                extra[buffer["uri"]] = buffers[b]
+            elif not uri.startswith("data:") and buffer.get("name") == OWNED:
+                extra[uri] = buffers[b]
+        return gltf, binary, extra
+
+    def _copy_referenced_files(self, gltf: dict[str, Any], out_dir: Path, files: dict[Path, bytes]) -> None:
+        """External buffers and images keep their URIs; copy them when writing to another folder."""
+        if out_dir.resolve() == self.base_dir.resolve():
+            return
+        original = {b.get("uri") for b in self.json.get("buffers", [])} | {
+            i.get("uri") for i in self.json.get("images", [])
+        }
+        for item in gltf.get("buffers", []) + gltf.get("images", []):
+            uri = item.get("uri")
+            if isinstance(uri, str) and not uri.startswith("data:") and uri in original:
+                source = container.resolve_uri(uri, self.base_dir, self.allow_outside)
+                target = container.resolve_uri(uri, out_dir, self.allow_outside)
+                if target not in files:
+                    try:
+                        files[target] = source.read_bytes()
+                    except OSError as err:
+                        raise ToonprepError(f"cannot copy {uri!r}: {err.strerror}") from None
+
+
+def load(path: str | os.PathLike[str], *, allow_outside: bool = False) -> Document:
+    """Load a glTF 2.0 file (.glb/.gltf) or, through trimesh, an OBJ/PLY/STL/OFF mesh, as a :class:`Document`."""
+    suffix = Path(path).suffix.lower()
+    if suffix in (".obj", ".ply", ".stl", ".off"):
+        from .imports import import_mesh
+
+        return import_mesh(Path(path))
+    return Document.load(path, allow_outside=allow_outside)
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+        os.replace(temp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temp)
+        raise
+
+
+def _compaction(length: int, dead: set[int]) -> dict[int, int]:
+    mapping, next_index = {}, 0
+    for i in range(length):
+        if i not in dead:
+            mapping[i] = next_index
+            next_index += 1
+    return mapping
+
+
+def _merge_buffers(
+    buffers: list[bytes], buffer_json: list[dict[str, Any]], views: list[dict[str, Any]]
+) -> tuple[list[bytes], list[dict[str, Any]]]:
+    """Concatenate every buffer into one (8-byte aligned parts) for a GLB BIN chunk; views are rebased."""
+    starts, parts, end = [], [], 0
+    for data in buffers:
+        pad = -end % 8
+        parts.append(b"\0" * pad)
+        end += pad
+        starts.append(end)
+        parts.append(data)
+        end += len(data)
+    for view in views:
+        view["byteOffset"] = view.get("byteOffset", 0) + starts[view["buffer"]]
+        view["buffer"] = 0
+        if view["byteOffset"] == 0:
+            del view["byteOffset"]
+    return [b"".join(parts)], [{"byteLength": end}]
+
+
+RefSite = tuple[Any, Any, int]
+
+
+def _accessor_refs(gltf: dict[str, Any]) -> Iterator[RefSite]:
+    """Every place that names an accessor: (holder, key, accessor index)."""
+
+    def item(holder: Any, key: Any) -> Iterator[RefSite]:
+        if isinstance(holder.get(key) if isinstance(holder, dict) else None, int):
+            yield holder, key, holder[key]
+
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            attrs = prim.get("attributes", {})
+            for name in attrs:
+                yield from item(attrs, name)
+            yield from item(prim, "indices")
+            for target in prim.get("targets", []):
+                for name in target:
+                    yield from item(target, name)
+            extras = prim.get("extras")
+            if isinstance(extras, dict) and isinstance(extras.get(OWNED), dict):
+                for name in extras[OWNED]:
+                    entry = extras[OWNED][name]
+                    if isinstance(entry, dict):
+                        yield from item(entry, "accessor")
+    for skin in gltf.get("skins", []):
+        yield from item(skin, "inverseBindMatrices")
+    for animation in gltf.get("animations", []):
+        for sampler in animation.get("samplers", []):
+            yield from item(sampler, "input")
+            yield from item(sampler, "output")
+    for node in gltf.get("nodes", []):
+        instancing = node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {})
+        for name in instancing.get("attributes", {}):
+            yield from item(instancing["attributes"], name)
+
+
+def _view_refs(gltf: dict[str, Any]) -> Iterator[RefSite]:
+    """Every place that names a bufferView: (holder, key, view index)."""
+    for accessor in gltf.get("accessors", []):
+        if isinstance(accessor.get("bufferView"), int):
+            yield accessor, "bufferView", accessor["bufferView"]
+        sparse = accessor.get("sparse")
+        if isinstance(sparse, dict):
+            for part in ("indices", "values"):
+                ref = sparse.get(part, {})
+                if isinstance(ref.get("bufferView"), int):
+                    yield ref, "bufferView", ref["bufferView"]
+    for image in gltf.get("images", []):
+        if isinstance(image.get("bufferView"), int):
+            yield image, "bufferView", image["bufferView"]
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            draco = prim.get("extensions", {}).get("KHR_draco_mesh_compression")
+            if isinstance(draco, dict) and isinstance(draco.get("bufferView"), int):
+                yield draco, "bufferView", draco["bufferView"]
+
