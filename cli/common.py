@@ -56,7 +56,9 @@ def add_document_io(parser: argparse.ArgumentParser) -> None:
     """INPUT, -o/--output, --in-place and --allow-external for commands that transform a file."""
     parser.add_argument("input", metavar="INPUT", type=Path, help="glTF (.glb/.gltf) or OBJ/PLY/STL/OFF file")
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("-o", "--output", type=Path, help="output .glb or .gltf (default: INPUT's stem + .toon.glb beside it)")
+    group.add_argument(
+        "-o", "--output", type=Path, help="output .glb or .gltf (default: INPUT's stem + .toon.glb beside it)"
+    )
     group.add_argument("--in-place", action="store_true", help="overwrite INPUT (glTF input only)")
     parser.add_argument(
         "--allow-external",

@@ -102,7 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # a bug: still one line unless --debug
         if args.debug:
             raise
-        print(f"toonprep: internal error: {type(err).__name__}: {err} (rerun with --debug for the traceback)", file=sys.stderr)
+        print(
+            f"toonprep: internal error: {type(err).__name__}: {err} (rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
         return 1
     if args.json:
         print(json.dumps(summary, indent=2, default=_jsonable))

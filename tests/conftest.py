@@ -11,9 +11,7 @@ TESTS = Path(__file__).resolve().parent
 sys.path.insert(0, str(TESTS))  # so tests can `import validator` and `import meshes`
 
 MODELS = TESTS.parents[1] / "shared" / "models"
-CORPUS = sorted(
-    p for p in MODELS.rglob("*") if p.suffix.lower() in (".glb", ".gltf")
-) if MODELS.is_dir() else []
+CORPUS = sorted(p for p in MODELS.rglob("*") if p.suffix.lower() in (".glb", ".gltf")) if MODELS.is_dir() else []
 
 
 def corpus_ids() -> list[str]:

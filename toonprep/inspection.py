@@ -60,9 +60,7 @@ def inspect_document(doc: Document, split: bool = True) -> dict[str, Any]:
                 "mode": MODE_NAMES.get(mode, str(mode)),
                 "material": raw.get("material"),
                 "vertices": prim.vertex_count if "POSITION" in raw.get("attributes", {}) else 0,
-                "attributes": {
-                    name: _accessor_type(accessors[i]) for name, i in raw.get("attributes", {}).items()
-                },
+                "attributes": {name: _accessor_type(accessors[i]) for name, i in raw.get("attributes", {}).items()},
                 "morph_targets": len(raw.get("targets", [])),
                 "toonprep": raw.get("extras", {}).get("toonprep") if isinstance(raw.get("extras"), dict) else None,
             }
@@ -80,7 +78,10 @@ def inspect_document(doc: Document, split: bool = True) -> dict[str, Any]:
         "nodes": len(gltf.get("nodes", [])),
         "mesh_instances": len(mesh_instances(doc)),
         "meshes": meshes,
-        "skins": [{"index": i, "name": s.get("name"), "joints": len(s.get("joints", []))} for i, s in enumerate(gltf.get("skins", []))],
+        "skins": [
+            {"index": i, "name": s.get("name"), "joints": len(s.get("joints", []))}
+            for i, s in enumerate(gltf.get("skins", []))
+        ],
         "animations": [
             {"index": i, "name": a.get("name"), "channels": len(a.get("channels", []))}
             for i, a in enumerate(gltf.get("animations", []))

@@ -41,7 +41,9 @@ def format_report(name: str, report: dict[str, Any]) -> str:
         lines.append(f"  mesh {mesh['index']} {mesh['name'] or ''}".rstrip())
         for p in mesh["primitives"]:
             tris = f", {p['triangles']} triangles" if "triangles" in p else ""
-            lines.append(f"    primitive {p['index']}: {p['mode']}, {p['vertices']} vertices{tris}, material {p['material']}")
+            lines.append(
+                f"    primitive {p['index']}: {p['mode']}, {p['vertices']} vertices{tris}, material {p['material']}"
+            )
             lines.append("      " + ", ".join(f"{k} ({v})" for k, v in p["attributes"].items()))
             if p["morph_targets"]:
                 lines.append(f"      {p['morph_targets']} morph target(s)")

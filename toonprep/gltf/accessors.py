@@ -109,9 +109,7 @@ def read_elements(view: memoryview | bytes, offset: int, count: int, stride: int
         values = np.ascontiguousarray(strided).view(layout.dtype).reshape(count, cols, rows)
         return values.transpose(0, 2, 1).copy()
     width = layout.shape[0] if layout.shape else 1
-    strided = np.lib.stride_tricks.as_strided(
-        raw[offset:], shape=(count, layout.element_bytes), strides=(stride, 1)
-    )
+    strided = np.lib.stride_tricks.as_strided(raw[offset:], shape=(count, layout.element_bytes), strides=(stride, 1))
     values = np.ascontiguousarray(strided).view(layout.dtype).reshape(count, width)
     return values.reshape(count, *layout.shape) if layout.shape else values.reshape(count)
 

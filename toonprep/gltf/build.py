@@ -30,7 +30,9 @@ def new_document(generator: str = "", base_dir: Path | None = None) -> Document:
 def add_material(doc: Document, name: str, base_color: tuple[float, float, float, float] = (1, 1, 1, 1)) -> int:
     """Append a metallic-roughness material with a base colour factor; returns its index."""
     materials = doc.json.setdefault("materials", [])
-    materials.append({"name": name, "pbrMetallicRoughness": {"baseColorFactor": list(base_color), "metallicFactor": 0.0}})
+    materials.append(
+        {"name": name, "pbrMetallicRoughness": {"baseColorFactor": list(base_color), "metallicFactor": 0.0}}
+    )
     return len(materials) - 1
 
 
@@ -45,7 +47,9 @@ def add_mesh(
 ) -> int:
     """Append mesh ``name`` (one triangle primitive) and a node drawing it; returns the mesh index."""
     written = {
-        key: doc.add_accessor(np.asarray(values, dtype=np.float32), target=TARGET_ARRAY_BUFFER, bounds=key == "POSITION")
+        key: doc.add_accessor(
+            np.asarray(values, dtype=np.float32), target=TARGET_ARRAY_BUFFER, bounds=key == "POSITION"
+        )
         for key, values in attributes.items()
     }
     flat = np.asarray(triangles).reshape(-1)

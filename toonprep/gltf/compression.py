@@ -70,11 +70,15 @@ def _decode_draco(doc: Document) -> None:
     doc.notes.append(f"decoded {DRACO}: the output is uncompressed (recompress at the end, e.g. with gltfpack)")
 
 
-def _fill(doc: Document, accessors: list[dict[str, Any]], index: int, values: np.ndarray, where: str, name: str) -> None:
+def _fill(
+    doc: Document, accessors: list[dict[str, Any]], index: int, values: np.ndarray, where: str, name: str
+) -> None:
     accessor = accessors[index]
     layout = acc.layout_of(accessor)
-    if values.shape[0] != accessor["count"] and values.size != accessor["count"] * layout.components:
-        raise ToonprepError(f"{where}: Draco {name} has {values.shape[0]} values, accessor {index} expects {accessor['count']}")
+    if values.size != accessor["count"] * layout.components:
+        raise ToonprepError(
+            f"{where}: Draco {name} has {values.shape[0]} values, accessor {index} expects {accessor['count']}"
+        )
     values = values.reshape(accessor["count"], *layout.shape)
     if accessor.get("normalized") and values.dtype.kind == "f" and layout.dtype.kind in "iu":
         values = acc.quantize_normalized(values, layout.dtype)
@@ -114,7 +118,9 @@ def _decode_meshopt(doc: Document) -> None:
             raise ToonprepError(f"bufferView {i}: meshopt data cannot be decoded ({err})") from None
         data = np.ascontiguousarray(decoded).tobytes()
         if len(data) != view["byteLength"]:
-            raise ToonprepError(f"bufferView {i}: meshopt data decodes to {len(data)} bytes, expected {view['byteLength']}")
+            raise ToonprepError(
+                f"bufferView {i}: meshopt data decodes to {len(data)} bytes, expected {view['byteLength']}"
+            )
         doc._owned[i] = data
         view["name"] = OWNED
         _strip(view, MESHOPT)

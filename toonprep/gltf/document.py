@@ -89,17 +89,12 @@ class Document:
         return doc
 
     def _check_structure(self) -> None:
-        for key in ("buffers", "bufferViews", "accessors", "meshes", "nodes", "scenes", "images", "materials"):
-            if key in self.json and not isinstance(self.json[key], list):
-                raise ToonprepError(f"glTF JSON '{key}' must be an array")
-            for i, item in enumerate(self.json.get(key, [])):
-                if not isinstance(item, dict):
-                    raise ToonprepError(f"{key}[{i}] must be an object")
+        from .checks import check_structure
+
+        check_structure(self.json)
         unsupported = sorted(set(self.json.get("extensionsRequired", [])) - SUPPORTED_REQUIRED)
         if unsupported:
-            raise ToonprepError(
-                f"the file requires extension(s) toonprep cannot honour: {', '.join(unsupported)}"
-            )
+            raise ToonprepError(f"the file requires extension(s) toonprep cannot honour: {', '.join(unsupported)}")
 
     def _load_buffers(self, binary: bytes | None, limit: int) -> None:
         for i, buffer in enumerate(self.json.get("buffers", [])):
@@ -185,7 +180,11 @@ class Document:
                 continue
             start = min(v.get("byteOffset", 0) for v in mine)
             others_end = max(
-                (v.get("byteOffset", 0) + v["byteLength"] for v in views if v.get("name") != OWNED and v["buffer"] == b),
+                (
+                    v.get("byteOffset", 0) + v["byteLength"]
+                    for v in views
+                    if v.get("name") != OWNED and v["buffer"] == b
+                ),
                 default=0,
             )
             if others_end <= start:
@@ -316,9 +315,7 @@ class Document:
         layout = acc.layout_of({"componentType": component_type, "type": accessor_type})
         stride = acc.element_stride(layout, target == acc.TARGET_ARRAY_BUFFER)
         data = acc.pack_elements(values, layout, stride)
-        view = self.add_buffer_view(
-            data, target=target, byte_stride=stride if stride != layout.element_bytes else None
-        )
+        view = self.add_buffer_view(data, target=target, byte_stride=stride if stride != layout.element_bytes else None)
         accessor: dict[str, Any] = {
             "bufferView": view,
             "componentType": component_type,
@@ -627,4 +624,3 @@ def _view_refs(gltf: dict[str, Any]) -> Iterator[RefSite]:
             draco = prim.get("extensions", {}).get("KHR_draco_mesh_compression")
             if isinstance(draco, dict) and isinstance(draco.get("bufferView"), int):
                 yield draco, "bufferView", draco["bufferView"]
-

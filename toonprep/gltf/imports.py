@@ -7,6 +7,7 @@ normals, TEXCOORD_0 when it had UVs, with V flipped to glTF's top-left origin) a
 from __future__ import annotations
 
 from pathlib import Path
+
 import numpy as np
 
 from ..errors import ToonprepError

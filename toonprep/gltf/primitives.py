@@ -20,7 +20,15 @@ if TYPE_CHECKING:
     from .document import Document
 
 TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN = 4, 5, 6
-MODE_NAMES = {0: "points", 1: "lines", 2: "line loop", 3: "line strip", 4: "triangles", 5: "triangle strip", 6: "triangle fan"}
+MODE_NAMES = {
+    0: "points",
+    1: "lines",
+    2: "line loop",
+    3: "line strip",
+    4: "triangles",
+    5: "triangle strip",
+    6: "triangle fan",
+}
 
 
 class Primitive:
@@ -82,7 +90,9 @@ class Primitive:
         values = values.astype(np.float32, copy=False)
         bad = ~np.isfinite(values).all(axis=1)
         if bad.any():
-            raise ToonprepError(f"{self.label} has {int(bad.sum())} NaN or infinite positions (first: vertex {int(np.argmax(bad))})")
+            raise ToonprepError(
+                f"{self.label} has {int(bad.sum())} NaN or infinite positions (first: vertex {int(np.argmax(bad))})"
+            )
         return values
 
     @property
@@ -93,7 +103,7 @@ class Primitive:
 
     @property
     def triangles(self) -> np.ndarray:
-        """(m, 3) int64 triangle corner indices (strips and fans converted; indices checked against the vertex count)."""
+        """(m, 3) int64 corner indices (strips and fans converted; indices checked against the vertex count)."""
         n = self.vertex_count
         if "indices" in self.json:
             indices = self.doc.read_accessor(self.json["indices"]).reshape(-1).astype(np.int64)
@@ -142,7 +152,9 @@ class Primitive:
 
     def _check_count(self, values: np.ndarray, name: str) -> None:
         if np.asarray(values).shape[0] != self.vertex_count:
-            raise ToonprepError(f"{self.label}: {name} needs {self.vertex_count} values, got {np.asarray(values).shape[0]}")
+            raise ToonprepError(
+                f"{self.label}: {name} needs {self.vertex_count} values, got {np.asarray(values).shape[0]}"
+            )
 
 
 def corners_to_triangles(indices: np.ndarray, mode: int, label: str = "primitive") -> np.ndarray:

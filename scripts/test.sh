@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Install everything the test suite needs on a fresh machine, then run the whole suite.
+# Usage: bash scripts/test.sh [pytest args...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# System libraries: EGL/Mesa for offscreen rendering, libusb for open3d's import, Node for the Khronos validator.
+need=()
+for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0 nodejs npm; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
+done
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq && apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+  else
+    echo "scripts/test.sh: please install: ${need[*]}" >&2
+  fi
+fi
+
+python3 -m pip install --quiet --disable-pip-version-check -e ".[dev,all]"
+npm install --prefix tools/validator --no-audit --no-fund --silent
+
+exec python3 -m pytest -q "$@"

@@ -1,0 +1,186 @@
+"""Structural checks of the glTF JSON done once on load, so later code can index without guarding.
+
+Each check raises :class:`ToonprepError` with a message naming the offending object. Only what toonprep reads is
+checked (references between objects, types of the fields used); the Khronos validator remains the full check.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..errors import ToonprepError
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_index(value: Any, length: int) -> bool:
+    return _is_int(value) and 0 <= value < length
+
+
+#: Accessor types glTF allows for each standard attribute semantic (prefix match for _N sets).
+SEMANTIC_TYPES = {
+    "POSITION": ("VEC3",),
+    "NORMAL": ("VEC3",),
+    "TANGENT": ("VEC4",),
+    "TEXCOORD_": ("VEC2",),
+    "COLOR_": ("VEC3", "VEC4"),
+    "JOINTS_": ("VEC4",),
+    "WEIGHTS_": ("VEC4",),
+}
+
+
+def _numbers(value: Any, count: int) -> bool:
+    return (
+        isinstance(value, list)
+        and len(value) == count
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
+
+
+def _objects(gltf: dict[str, Any], key: str) -> list[dict[str, Any]]:
+    items = gltf.get(key, [])
+    if not isinstance(items, list):
+        raise ToonprepError(f"glTF JSON '{key}' must be an array")
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ToonprepError(f"{key}[{i}] must be an object")
+    return items
+
+
+def check_structure(gltf: dict[str, Any]) -> None:
+    """Check the top-level arrays and every reference toonprep follows."""
+    keys = (
+        "accessors",
+        "bufferViews",
+        "buffers",
+        "meshes",
+        "nodes",
+        "scenes",
+        "skins",
+        "materials",
+        "images",
+        "textures",
+        "animations",
+        "samplers",
+        "cameras",
+    )
+    counts = {key: len(_objects(gltf, key)) for key in keys}
+    for key in ("extensionsUsed", "extensionsRequired"):
+        if key in gltf and not (isinstance(gltf[key], list) and all(isinstance(v, str) for v in gltf[key])):
+            raise ToonprepError(f"glTF JSON '{key}' must be an array of strings")
+    for i, view in enumerate(gltf.get("bufferViews", [])):
+        if not _is_int(view.get("byteOffset", 0)) or not _is_int(view.get("byteLength")):
+            raise ToonprepError(f"bufferView {i} has an invalid byteOffset or byteLength")
+        if "byteStride" in view and not (isinstance(view["byteStride"], int) and 4 <= view["byteStride"] <= 252):
+            raise ToonprepError(f"bufferView {i} has an invalid byteStride")
+    for i, accessor in enumerate(gltf.get("accessors", [])):
+        if not _is_int(accessor.get("byteOffset", 0)) or accessor.get("byteOffset", 0) < 0:
+            raise ToonprepError(f"accessor {i} has an invalid byteOffset")
+        if not _is_int(accessor.get("count")) or accessor["count"] < 0:
+            raise ToonprepError(f"accessor {i} has an invalid count")
+        if "bufferView" in accessor and not _is_index(accessor["bufferView"], counts["bufferViews"]):
+            raise ToonprepError(f"accessor {i} names bufferView {accessor['bufferView']!r}, which does not exist")
+        sparse = accessor.get("sparse")
+        if sparse is not None and not (
+            isinstance(sparse, dict)
+            and _is_int(sparse.get("count"))
+            and all(
+                isinstance(sparse.get(part), dict)
+                and _is_index(sparse[part].get("bufferView"), counts["bufferViews"])
+                and _is_int(sparse[part].get("byteOffset", 0))
+                and sparse[part].get("byteOffset", 0) >= 0
+                for part in ("indices", "values")
+            )
+        ):
+            raise ToonprepError(f"accessor {i} has an invalid sparse object")
+    for a, animation in enumerate(gltf.get("animations", [])):
+        for key in ("channels", "samplers"):
+            items = animation.get(key, [])
+            if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+                raise ToonprepError(f"animation {a} {key} must be an array of objects")
+        for sampler in animation.get("samplers", []):
+            if not all(_is_index(sampler.get(k), counts["accessors"]) for k in ("input", "output")):
+                raise ToonprepError(f"animation {a} has a sampler naming a missing accessor")
+    for m, mesh in enumerate(gltf.get("meshes", [])):
+        primitives = mesh.get("primitives")
+        if not isinstance(primitives, list) or not all(isinstance(p, dict) for p in primitives):
+            raise ToonprepError(f"mesh {m} must have a primitives array of objects")
+        for p, prim in enumerate(primitives):
+            _check_primitive(prim, f"mesh {m} primitive {p}", counts, gltf.get("accessors", []))
+    for n, node in enumerate(gltf.get("nodes", [])):
+        _check_node(node, n, counts)
+    for s, scene in enumerate(gltf.get("scenes", [])):
+        roots = scene.get("nodes", [])
+        if not isinstance(roots, list) or not all(_is_index(r, counts["nodes"]) for r in roots):
+            raise ToonprepError(f"scene {s} names nodes that do not exist")
+    if "scene" in gltf and not _is_index(gltf["scene"], counts["scenes"]):
+        raise ToonprepError(f"the default scene {gltf['scene']!r} does not exist")
+    for s, skin in enumerate(gltf.get("skins", [])):
+        joints = skin.get("joints", [])
+        if not isinstance(joints, list) or not all(_is_index(j, counts["nodes"]) for j in joints):
+            raise ToonprepError(f"skin {s} names joints that do not exist")
+        if "inverseBindMatrices" in skin and not _is_index(skin["inverseBindMatrices"], counts["accessors"]):
+            raise ToonprepError(f"skin {s} names a missing inverseBindMatrices accessor")
+    for i, image in enumerate(gltf.get("images", [])):
+        if "bufferView" in image and not _is_index(image["bufferView"], counts["bufferViews"]):
+            raise ToonprepError(f"image {i} names a missing bufferView")
+    if not isinstance(gltf.get("asset", {}).get("extras", {}), (dict, list, str, int, float, bool, type(None))):
+        raise ToonprepError("asset.extras is invalid")
+
+
+def _check_primitive(prim: dict[str, Any], where: str, counts: dict[str, int], accessors: list[dict[str, Any]]) -> None:
+    attributes = prim.get("attributes", {})
+    if not isinstance(attributes, dict):
+        raise ToonprepError(f"{where}: attributes must be an object")
+    for name, index in attributes.items():
+        if not _is_index(index, counts["accessors"]):
+            raise ToonprepError(f"{where}: attribute {name} names accessor {index!r}, which does not exist")
+        for semantic, types in SEMANTIC_TYPES.items():
+            if (name == semantic or (semantic.endswith("_") and name.startswith(semantic))) and accessors[index].get(
+                "type"
+            ) not in types:
+                raise ToonprepError(f"{where}: {name} must be {' or '.join(types)}, accessor {index} is not")
+    if "indices" in prim and not _is_index(prim["indices"], counts["accessors"]):
+        raise ToonprepError(f"{where}: indices name accessor {prim['indices']!r}, which does not exist")
+    if "indices" in prim and accessors[prim["indices"]].get("type") != "SCALAR":
+        raise ToonprepError(f"{where}: the indices accessor must be SCALAR")
+    if "material" in prim and not _is_index(prim["material"], counts["materials"]):
+        raise ToonprepError(f"{where}: material {prim['material']!r} does not exist")
+    if not _is_index(prim.get("mode", 4), 7):
+        raise ToonprepError(f"{where}: invalid mode {prim.get('mode')!r}")
+    targets = prim.get("targets", [])
+    if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets):
+        raise ToonprepError(f"{where}: targets must be an array of objects")
+    for t, target in enumerate(targets):
+        for name, index in target.items():
+            if not _is_index(index, counts["accessors"]):
+                raise ToonprepError(f"{where}: morph target {t} {name} names a missing accessor")
+    for key in ("extensions", "extras"):
+        if key in prim and not isinstance(prim[key], (dict, list, str, int, float, bool, type(None))):
+            raise ToonprepError(f"{where}: invalid {key}")
+    if "extensions" in prim and not isinstance(prim["extensions"], dict):
+        raise ToonprepError(f"{where}: extensions must be an object")
+    draco = prim.get("extensions", {}).get("KHR_draco_mesh_compression")
+    if draco is not None and not (
+        isinstance(draco, dict)
+        and _is_index(draco.get("bufferView"), counts["bufferViews"])
+        and isinstance(draco.get("attributes"), dict)
+        and all(_is_int(v) for v in draco["attributes"].values())
+    ):
+        raise ToonprepError(f"{where}: invalid KHR_draco_mesh_compression object")
+
+
+def _check_node(node: dict[str, Any], n: int, counts: dict[str, int]) -> None:
+    for key, kind in (("mesh", "meshes"), ("skin", "skins"), ("camera", "cameras")):
+        if key in node and not _is_index(node[key], counts[kind]):
+            raise ToonprepError(f"node {n} names {key} {node[key]!r}, which does not exist")
+    children = node.get("children", [])
+    if not isinstance(children, list) or not all(_is_index(c, counts["nodes"]) for c in children):
+        raise ToonprepError(f"node {n} names children that do not exist")
+    for key, size in (("matrix", 16), ("translation", 3), ("rotation", 4), ("scale", 3)):
+        if key in node and not _numbers(node[key], size):
+            raise ToonprepError(f"node {n} {key} must be {size} numbers")
+    if "extensions" in node and not isinstance(node["extensions"], dict):
+        raise ToonprepError(f"node {n} extensions must be an object")
