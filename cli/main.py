@@ -95,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"toonprep: error: {err}", file=sys.stderr)
+        if args.json and getattr(err, "summary", None) is not None:
+            print(json.dumps(err.summary, indent=2, default=_jsonable))
         return 2
     except KeyboardInterrupt:
         print("toonprep: interrupted", file=sys.stderr)
