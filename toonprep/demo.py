@@ -53,8 +53,12 @@ def _uv_sphere(radius: float, rings: int = 24, segments: int = 32) -> tuple[np.n
     a = r * (segments + 1) + s
     b, c, d = a + segments + 1, a + segments + 2, a + 1
     triangles = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-    area = np.linalg.norm(np.cross(normals[triangles[:, 1]] - normals[triangles[:, 0]],
-                                   normals[triangles[:, 2]] - normals[triangles[:, 0]]), axis=1)
+    area = np.linalg.norm(
+        np.cross(
+            normals[triangles[:, 1]] - normals[triangles[:, 0]], normals[triangles[:, 2]] - normals[triangles[:, 0]]
+        ),
+        axis=1,
+    )
     return normals * radius, normals, uvs, triangles[area > 1e-12]
 
 
@@ -65,10 +69,14 @@ def _cylinder(radius: float, height: float, segments: int = 20) -> tuple[np.ndar
     i = np.arange(segments)
     j = (i + 1) % segments
     bottom, top = 2 * segments, 2 * segments + 1
-    triangles = np.concatenate([
-        np.stack([i, i + segments, j + segments], 1), np.stack([i, j + segments, j], 1),
-        np.stack([np.full(segments, bottom), i, j], 1), np.stack([np.full(segments, top), j + segments, i + segments], 1),
-    ])
+    triangles = np.concatenate(
+        [
+            np.stack([i, i + segments, j + segments], 1),
+            np.stack([i, j + segments, j], 1),
+            np.stack([np.full(segments, bottom), i, j], 1),
+            np.stack([np.full(segments, top), j + segments, i + segments], 1),
+        ]
+    )
     return positions, triangles
 
 
@@ -76,12 +84,30 @@ def demo_document() -> Document:
     """The toon robot as a new document (see module docstring)."""
     doc = new_document("demo robot")
     body_p, body_n, body_t = _box((0.6, 0.8, 0.4))
-    add_mesh(doc, "Body", {"POSITION": body_p, "NORMAL": body_n}, body_t,
-             material=add_material(doc, "Coat", (0.85, 0.32, 0.25, 1.0)), translation=(0, 0.6, 0))
+    add_mesh(
+        doc,
+        "Body",
+        {"POSITION": body_p, "NORMAL": body_n},
+        body_t,
+        material=add_material(doc, "Coat", (0.85, 0.32, 0.25, 1.0)),
+        translation=(0, 0.6, 0),
+    )
     head_p, head_n, head_uv, head_t = _uv_sphere(0.28)
-    add_mesh(doc, "Head", {"POSITION": head_p, "NORMAL": head_n, "TEXCOORD_0": head_uv}, head_t,
-             material=add_material(doc, "Skin", (0.96, 0.80, 0.66, 1.0)), translation=(0, 1.25, 0))
+    add_mesh(
+        doc,
+        "Head",
+        {"POSITION": head_p, "NORMAL": head_n, "TEXCOORD_0": head_uv},
+        head_t,
+        material=add_material(doc, "Skin", (0.96, 0.80, 0.66, 1.0)),
+        translation=(0, 1.25, 0),
+    )
     hat_p, hat_n, hat_t = _flat(*_cylinder(0.2, 0.18))
-    add_mesh(doc, "Hat", {"POSITION": hat_p, "NORMAL": hat_n}, hat_t,
-             material=add_material(doc, "Hat", (0.2, 0.22, 0.35, 1.0)), translation=(0, 1.45, 0))
+    add_mesh(
+        doc,
+        "Hat",
+        {"POSITION": hat_p, "NORMAL": hat_n},
+        hat_t,
+        material=add_material(doc, "Hat", (0.2, 0.22, 0.35, 1.0)),
+        translation=(0, 1.45, 0),
+    )
     return doc

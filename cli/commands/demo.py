@@ -30,6 +30,8 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.gltf import load
 
     report = inspect_document(load(source))
-    ui.info(f"{len(report['meshes'])} meshes, "
-            f"{sum(p['split_vertices']['split'] for m in report['meshes'] for p in m['primitives'])} split vertices")
+    ui.info(
+        f"{len(report['meshes'])} meshes, "
+        f"{sum(p['split_vertices']['split'] for m in report['meshes'] for p in m['primitives'])} split vertices"
+    )
     return {"model": str(source), "inspect": report}

@@ -34,7 +34,12 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
             ui.warn(f"{result['input']}: {result['error']}")
         else:
             ui.info(result["output"])
-    summary = {"pipeline": str(args.pipeline), "files": results, "failed": len(failed), "written": len(results) - len(failed)}
+    summary = {
+        "pipeline": str(args.pipeline),
+        "files": results,
+        "failed": len(failed),
+        "written": len(results) - len(failed),
+    }
     ui.info(f"{summary['written']} written, {summary['failed']} failed")
     if failed and not args.keep_going:
         error = ToonprepError(f"{len(failed)} of {len(results)} file(s) failed (see the warnings above)")

@@ -129,5 +129,8 @@ def run_pipeline(pipeline: Pipeline, inputs: list[Path], out_dir: Path, jobs: in
     if jobs == 1:
         return [process_file(source, target, pipeline) for (source, _), target in zip(files, targets, strict=True)]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(process_file, source, target, pipeline) for (source, _), target in zip(files, targets, strict=True)]
+        futures = [
+            pool.submit(process_file, source, target, pipeline)
+            for (source, _), target in zip(files, targets, strict=True)
+        ]
         return [f.result() for f in futures]

@@ -1,0 +1,87 @@
+"""Command-line conventions shared by every command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from toonprep.errors import ToonprepError
+from toonprep_cli.common import output_path
+from toonprep_cli.main import _commands, build_parser, main
+
+
+def test_help_imports_no_heavy_module():
+    """`toonprep --help` must start fast: no numpy/scipy/numba/trimesh/GL import on that path."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from toonprep_cli.main import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
+        "heavy = [m for m in ('numpy', 'scipy', 'numba', 'trimesh', 'igl', 'moderngl', 'pyvista', 'vtk', 'rich')"
+        " if m in sys.modules]\n"
+        "print(heavy)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"
+
+
+def test_every_command_has_summary_and_example():
+    for module in _commands():
+        assert module.SUMMARY and module.EXAMPLES.strip().startswith("toonprep " + module.NAME)
+    help_text = build_parser().format_help()
+    for module in _commands():
+        assert module.NAME in help_text
+
+
+def test_every_command_is_documented():
+    docs = Path(__file__).resolve().parents[1] / "docs" / "commands"
+    for module in _commands():
+        page = docs / f"{module.NAME}.md"
+        assert page.is_file(), f"docs/commands/{module.NAME}.md is missing"
+        parser = build_parser()
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[module.NAME]
+        text = page.read_text()
+        for action in sub._actions:
+            flags = [o for o in action.option_strings if o.startswith("--")]
+            if flags and flags[0] not in ("--help", "--json", "--quiet", "--verbose", "--debug"):
+                assert flags[0] in text, f"{module.NAME}: {flags[0]} is not in docs/commands/{module.NAME}.md"
+
+
+def test_default_output_is_beside_input(tmp_path):
+    args = argparse.Namespace(input=tmp_path / "hero.glb", output=None, in_place=False)
+    assert output_path(args) == tmp_path / "hero.toon.glb"
+    args.in_place = True
+    assert output_path(args) == tmp_path / "hero.glb"
+    args = argparse.Namespace(input=tmp_path / "hero.obj", output=None, in_place=True)
+    with pytest.raises(ToonprepError, match="--in-place"):
+        output_path(args)
+    args = argparse.Namespace(input=tmp_path / "hero.glb", output=tmp_path / "hero.glb", in_place=False)
+    with pytest.raises(ToonprepError, match="in-place"):
+        output_path(args)
+
+
+def test_unknown_option_is_one_line_exit_2(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["inspect", "x.glb", "--frobnicate"])
+    assert exit_info.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_demo_writes_a_valid_model(tmp_path, capsys):
+    import validator
+
+    assert main(["demo", "-o", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    model = Path(summary["model"])
+    assert model.is_file()
+    assert validator.problems(validator.validate(model)) == {}
+
+
+def test_python_dash_m_runs():
+    result = subprocess.run([sys.executable, "-m", "toonprep", "--version"], capture_output=True, text=True)
+    assert result.returncode == 0 and result.stdout.startswith("toonprep ")
