@@ -10,9 +10,9 @@ import sys
 import meshes
 import numpy as np
 import pytest
-from toonprep_cli.main import main
 
 from toonprep.gltf import container
+from toonprep_cli.main import main
 
 #: Commands that read a file; each bad input must fail the same way in all of them.
 READERS = ["inspect"]

@@ -21,13 +21,18 @@ skipped; nothing is written for it.
 from __future__ import annotations
 
 import os
-import tomllib
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import ToonprepError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 DEFAULT_INCLUDE = ("*.glb", "*.gltf", "*.obj", "*.ply", "*.stl", "*.off")
 
