@@ -27,7 +27,7 @@ image), ``rows``, and ``v``, the texture coordinate of the centre of its rows me
 top as glTF does (``v = (row + rows/2) / height``), with the ramp's ``indexing`` and ``scale``.
 """
 
-import tomllib
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,11 @@ from toonprep.ramp.bake import (
 )
 from toonprep.ramp.colorspace import parse_color
 from toonprep.ramp.presets import preset_spec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 _COMMON = {"hue_shift", "indexing", "scale"}
 _SOURCES = {
@@ -66,7 +71,7 @@ def _text(table: dict[str, Any], key: str, where: str) -> str:
 
 
 def _color(value: Any, what: str) -> np.ndarray:
-    if isinstance(value, list) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value):
+    if isinstance(value, list | tuple) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value):
         value = ",".join(repr(float(x)) for x in value)
     require(isinstance(value, str), f"{what} must be a colour string or three numbers")
     return parse_color(value)
@@ -75,7 +80,7 @@ def _color(value: Any, what: str) -> np.ndarray:
 def _stops(value: Any, where: str) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(value, str):
         return parse_stops(value)
-    pairs_ok = isinstance(value, list) and all(isinstance(pair, list) and len(pair) == 2 for pair in value)
+    pairs_ok = isinstance(value, list | tuple) and all(isinstance(p, list | tuple) and len(p) == 2 for p in value)
     require(pairs_ok and len(value) > 0, f"{where}stops must be a string or a list of [position, colour] pairs")
     for position, _ in value:
         require(
@@ -94,6 +99,7 @@ def ramp_spec(table: dict[str, Any], where: str = "") -> RampSpec:
     :class:`ToonprepError` for a missing or second source, a key that does not apply to the
     source, and any bad value.
     """
+    require(isinstance(table, dict), f"{where}a ramp must be a table of options")
     sources = [key for key in _SOURCES if key in table]
     require(len(sources) == 1, f"{where}give exactly one of stops, bands or preset")
     kind = sources[0]

@@ -176,7 +176,10 @@ class BandRamp:
     light_color: np.ndarray = field(default_factory=lambda: np.ones(3))
 
     def __post_init__(self) -> None:
-        require(isinstance(self.bands, int) and 1 <= self.bands <= MAX_SIZE, f"bands must be 1..{MAX_SIZE}, got {self.bands}")
+        require(
+            isinstance(self.bands, int) and 1 <= self.bands <= MAX_SIZE,
+            f"bands must be 1..{MAX_SIZE}, got {self.bands}",
+        )
         require(0.0 <= self.floor <= 1.0, f"floor must be in 0..1, got {self.floor:g}")
         object.__setattr__(self, "shadow_color", check_color(self.shadow_color, "shadow colour"))
         object.__setattr__(self, "light_color", check_color(self.light_color, "light colour"))

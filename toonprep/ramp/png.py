@@ -52,7 +52,7 @@ def encode_png(pixels: np.ndarray, *, linear: bool = False) -> bytes:
         _SIGNATURE
         + _chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, depth, 2, 0, 0, 0))
         + colour
-        + _chunk(b"IDAT", zlib.compress(scanlines.tobytes(), 9))
+        + _chunk(b"IDAT", zlib.compress(scanlines.tobytes(), 6))
         + _chunk(b"IEND", b"")
     )
 
@@ -60,17 +60,18 @@ def encode_png(pixels: np.ndarray, *, linear: bool = False) -> bytes:
 def quantize(rgb: np.ndarray, *, linear: bool = False) -> np.ndarray:
     """Quantize linear-light RGB floats (..., 3) for a PNG.
 
-    ``linear=False``: sRGB-encode, then round to uint8 (code = round(255·srgb(c))).
-    ``linear=True``: round to uint16 without encoding (code = round(65535·c)). Values are clipped
-    to [0, 1] first; NaN is refused with ValueError (it must never reach a file).
+    ``linear=False``: sRGB-encode, then round to uint8: code = floor(255·srgb(c) + 0.5).
+    ``linear=True``: round to uint16 without encoding: code = floor(65535·c + 0.5). Halves round
+    up (k/N band values often land on them). Values are clipped to [0, 1] first; NaN is refused
+    with ValueError (it must never reach a file).
     """
     rgb = np.asarray(rgb, dtype=np.float64)
     if not np.all(np.isfinite(rgb)):
         raise ValueError("refusing to quantize NaN or infinite colours")
     rgb = np.clip(rgb, 0.0, 1.0)
     if linear:
-        return np.rint(rgb * 65535.0).astype(np.uint16)
-    return np.rint(np.clip(linear_to_srgb(rgb), 0.0, 1.0) * 255.0).astype(np.uint8)
+        return np.floor(rgb * 65535.0 + 0.5).astype(np.uint16)
+    return np.floor(np.clip(linear_to_srgb(rgb), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
 def ramp_png(rgb: np.ndarray, *, linear: bool = False) -> bytes:

@@ -73,7 +73,7 @@ PRESETS: dict[str, Preset] = {
 
 
 def preset_spec(name: str) -> RampSpec:
-    """Return the :class:`RampSpec` of the preset called ``name``, or raise :class:`ToonprepError` naming the choices."""
+    """The :class:`RampSpec` of the preset called ``name``; :class:`ToonprepError` naming the choices if none."""
     if name not in PRESETS:
         raise ToonprepError(f"unknown preset {name!r}: choose from {', '.join(PRESETS)}")
     return PRESETS[name].spec

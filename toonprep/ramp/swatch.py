@@ -49,9 +49,7 @@ def render_preview(ramps: Sequence[tuple[np.ndarray, RampSpec]], size: int = 160
     """
     margin = max(size // 10, 2)
     swatch_w, swatch_h = 2 * size, max(size // 3, 1)
-    image = np.broadcast_to(
-        BACKGROUND, (margin + len(ramps) * (size + margin), 3 * margin + swatch_w + size, 3)
-    ).copy()
+    image = np.broadcast_to(BACKGROUND, (margin + len(ramps) * (size + margin), 3 * margin + swatch_w + size, 3)).copy()
     for line, (texels, spec) in enumerate(ramps):
         top = margin + line * (size + margin)
         swatch = lookup(texels, (np.arange(swatch_w) + 0.5) / swatch_w)
