@@ -287,7 +287,7 @@ def _pair_fan(corner_ids, fan, normals, ignore_winding, mate):
 
 @njit(cache=True)
 def _cosine(normals, t0, t1):
-    """Cosine of the angle between the (non-zero) face normals of triangles t0 and t1."""
+    """Cosine of the angle between the (non-zero) face normals of triangles t0 and t1 (shared with edges.py)."""
     dot = normals[t0, 0] * normals[t1, 0] + normals[t0, 1] * normals[t1, 1] + normals[t0, 2] * normals[t1, 2]
     sq0 = normals[t0, 0] ** 2 + normals[t0, 1] ** 2 + normals[t0, 2] ** 2
     sq1 = normals[t1, 0] ** 2 + normals[t1, 1] ** 2 + normals[t1, 2] ** 2

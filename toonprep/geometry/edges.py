@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from toonprep.errors import require
-from toonprep.geometry.adjacency import edge_groups
+from toonprep.geometry.adjacency import _cosine, edge_groups
 
 CREASE = 1
 BORDER = 2
@@ -127,14 +127,10 @@ def _classify(triangles, corner_ids, half_edges, starts, normals, cos_crease, uv
             kind |= NON_MANIFOLD
         else:
             h1 = half_edges[s + 1]
-            t1 = h1 // 3
-            dot = normals[t0, 0] * normals[t1, 0] + normals[t0, 1] * normals[t1, 1] + normals[t0, 2] * normals[t1, 2]
-            same_direction = corner_ids[t0, h0 % 3] == corner_ids[t1, h1 % 3]
-            if same_direction:
-                dot = -dot
-            sq0 = normals[t0, 0] ** 2 + normals[t0, 1] ** 2 + normals[t0, 2] ** 2
-            sq1 = normals[t1, 0] ** 2 + normals[t1, 1] ** 2 + normals[t1, 2] ** 2
-            if dot < cos_crease * np.sqrt(sq0 * sq1):
+            cosine = _cosine(normals, t0, h1 // 3)
+            if corner_ids[t0, h0 % 3] == corner_ids[h1 // 3, h1 % 3]:  # wound against each other
+                cosine = -cosine
+            if cosine < cos_crease:
                 kind |= CREASE
         for i in range(s + 1, s + k):
             h = half_edges[i]

@@ -382,7 +382,7 @@ class Document:
     def _remove_accessors(self, dead: set[int]) -> None:
         if not dead:
             return
-        mapping = _compaction(len(self.json["accessors"]), dead)
+        mapping = index_compaction(len(self.json["accessors"]), dead)
         self.json["accessors"] = [a for i, a in enumerate(self.json["accessors"]) if i not in dead]
         for holder, key, value in list(_accessor_refs(self.json)):
             holder[key] = mapping[value]
@@ -391,7 +391,7 @@ class Document:
         """Delete bufferViews ``dead`` (nothing may reference them) and renumber every reference."""
         if not dead:
             return
-        mapping = _compaction(len(self.json["bufferViews"]), dead)
+        mapping = index_compaction(len(self.json["bufferViews"]), dead)
         self.json["bufferViews"] = [v for i, v in enumerate(self.json["bufferViews"]) if i not in dead]
         for holder, key, value in list(_view_refs(self.json)):
             holder[key] = mapping[value]
@@ -468,7 +468,7 @@ class Document:
                 pad = -end % 4
                 chunks.append(b"\0" * pad)
                 end += pad
-                views[index].update(buffer=host, byteOffset=end, byteLength=len(data))
+                views[index] = _placed_view(views[index], host, end, len(data))
                 chunks.append(data)
                 end += len(data)
             buffers[host] = b"".join(chunks)
@@ -478,9 +478,6 @@ class Document:
                 buffer_json[host]["uri"] = (
                     container.encode_data_uri(buffers[host]) if embedded and host else f"{stem}.toonprep.bin"
                 )
-        for view in views:
-            if view.get("name") == OWNED and view.get("byteOffset") == 0:
-                del view["byteOffset"]  # default value: keep the JSON minimal
         binary = None
         if binary_container:
             if buffer_json:
@@ -542,7 +539,18 @@ def write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def _compaction(length: int, dead: set[int]) -> dict[int, int]:
+def _placed_view(view: dict[str, Any], buffer: int, offset: int, length: int) -> dict[str, Any]:
+    """An owned bufferView placed at ``offset`` in ``buffer``, keys in one fixed order (stable JSON bytes)."""
+    placed: dict[str, Any] = {"buffer": buffer}
+    if offset:
+        placed["byteOffset"] = offset
+    placed["byteLength"] = length
+    placed.update({key: view[key] for key in ("byteStride", "target", "name", "extensions", "extras") if key in view})
+    return placed
+
+
+def index_compaction(length: int, dead: set[int]) -> dict[int, int]:
+    """Old index -> new index after deleting the indices in ``dead`` from a list of ``length`` items."""
     mapping, next_index = {}, 0
     for i in range(length):
         if i not in dead:
