@@ -1,0 +1,570 @@
+"""Bake smoothed outline normals (inverted-hull extrusion directions) into a channel engines read.
+
+The outline normal of a vertex is the angle-weighted normal of the mesh *welded by position*, so every copy of a
+position (UV seams, hard edges, one primitive per material) gets the same direction and the hull does not tear; the
+lighting NORMAL is left as it is. Computation (:mod:`toonprep.geometry.weld`, :mod:`toonprep.geometry.normals`):
+
+* Scope: ``primitive`` welds each primitive alone; ``mesh`` (default) welds all triangle primitives of a glTF mesh
+  together (object space); ``scene`` welds every mesh drawn by the default scene in world space (skinned meshes in
+  their bind pose; a mesh drawn by several nodes uses its first node; meshes no node draws are baked per mesh).
+  Results go back to each mesh's object space through the inverse of the normal matrix.
+* Weld: bit-identical positions (``weld_tolerance = 0``), or within ``weld_tolerance`` model units (never joining two
+  corners of one triangle). The exact weld joins every copy of a position, also the corners of a triangle that
+  already has two identical corners (it has zero area and contributes nothing either way).
+* A vertex left without a direction (only degenerate triangles; front and back of a welded double-sided sheet
+  cancelling) keeps its own NORMAL, else the normal of a face it belongs to. A primitive without NORMAL is lit flat
+  (glTF): its face normals stand in for the lighting normal and the report says so.
+* Morph targets: for each target that moves positions, the outline normals of the morphed shape (same welding) are
+  encoded like the base, and their difference from the stored base is written as that target's delta of the channel,
+  so at weight 1 the channel decodes exactly to the morphed shape's encoding (octahedral codes blend linearly, so
+  in-between weights of the ``uv`` target are approximate).
+
+Storage (``target``; defaults per target in parentheses; :data:`DECODE` gives each decode formula):
+
+* ``attribute``: float VEC3 ``name`` (``_OUTLINE_NORMAL``), object space (or tangent space).
+* ``tangent``: TANGENT.xyz = outline normal (object space), w kept from an existing TANGENT, else 1.
+* ``color[:N]``: COLOR_N VEC4 (unorm8; or unorm16, float): ``rgb = n * 0.5 + 0.5`` in tangent space (or object),
+  alpha = ``width`` (a constant, or copied from a channel), else the existing alpha, else 1.
+* ``uv[:N]``: TEXCOORD_N octahedral (float ``[-1, 1]``, or unorm16 ``[0, 1]`` read as ``e * 2 - 1``), tangent space
+  (or object).
+
+Tangent space uses the vertex's TANGENT frame as shaders build it (``N``, ``T``, ``B = cross(N, T) * w``,
+:func:`toonprep.geometry.tangents.to_tangent_space`). Without TANGENT, MikkTSpace-style tangents are generated from
+NORMAL and the normal texture's TEXCOORD (v flipped, glTF convention) and written too. COLOR_N and TEXCOORD_N sets
+must be contiguous in glTF, so missing lower sets are added (COLOR white, TEXCOORD zero) and reported.
+
+Safety: a channel that holds data toonprep did not write is replaced only with ``overwrite``; so is TANGENT for the
+``tangent`` target when the material has a normal texture. What a run wrote is listed in
+``primitive.extras.toonprep.outline_normals``; a rerun replaces it (and removes what it no longer writes), so running
+twice gives the same file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from toonprep.errors import ToonprepError, require
+from toonprep.geometry.encodings import encode_unit_to_color, octahedral_encode, octahedral_encode_unorm, quantize_unorm
+from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals
+from toonprep.geometry.tangents import generate_tangents, to_tangent_space
+from toonprep.geometry.weld import weld_positions
+from toonprep.gltf import Document, Primitive, mesh_instances
+
+NAME = "bake-outline-normals"
+RECORD = "outline_normals"
+SCOPES = ("primitive", "mesh", "scene")
+TARGETS = ("attribute", "tangent", "color", "uv")
+SPACES = ("object", "tangent")
+ENCODINGS = {
+    "attribute": ("float",),
+    "tangent": ("float",),
+    "color": ("unorm8", "unorm16", "float"),
+    "uv": ("octahedral", "unorm16"),
+}
+DEFAULT_SPACE = {"attribute": "object", "tangent": "object", "color": "tangent", "uv": "tangent"}
+#: How a shader gets the outline normal ``n`` back from each target and encoding (then, in tangent space,
+#: ``n = T * n.x + B * n.y + N * n.z`` with ``T = normalize(TANGENT.xyz)``, ``B = cross(N, T) * TANGENT.w``).
+DECODE = {
+    ("attribute", "float"): "n = ATTRIBUTE.xyz",
+    ("tangent", "float"): "n = TANGENT.xyz",
+    ("color", "unorm8"): "n = COLOR.rgb * 2 - 1 (COLOR = c / 255), width = COLOR.a",
+    ("color", "unorm16"): "n = COLOR.rgb * 2 - 1 (COLOR = c / 65535), width = COLOR.a",
+    ("color", "float"): "n = COLOR.rgb * 2 - 1, width = COLOR.a",
+    ("uv", "octahedral"): "n = oct_decode(UV); oct_decode(e): v = (e, 1 - |e.x| - |e.y|); "
+    "if v.z < 0: v.xy = (1 - |v.yx|) * sign(v.xy); n = normalize(v)",
+    ("uv", "unorm16"): "n = oct_decode(UV * 2 - 1) (UV = c / 65535)",
+}
+#: Engine conventions; explicit options override a preset's values.
+PRESETS: dict[str, dict[str, Any]] = {
+    "liltoon": {"target": "color:0", "space": "tangent", "encoding": "unorm8", "width": 1.0},
+    "unity-uv": {"target": "uv:3", "space": "tangent", "encoding": "octahedral"},
+    "tangent": {"target": "tangent", "space": "object", "encoding": "float"},
+    "threejs": {"target": "attribute", "name": "_OUTLINE_NORMAL", "space": "object", "encoding": "float"},
+}
+UNSIGNED_BYTE, UNSIGNED_SHORT = 5121, 5123
+_CHANGED_DEGREES = 0.01  # a vertex "changed direction" when its outline normal is farther than this from NORMAL
+
+
+@dataclass
+class Options:
+    """What to bake and where. ``None`` means "from the preset, else the target's default".
+
+    ``preset``: one of :data:`PRESETS` (default none). ``target``: ``attribute`` (default), ``tangent``,
+    ``color[:N]``, ``uv[:N]`` (N defaults to 0). ``name``: the attribute name for ``attribute`` (default
+    ``_OUTLINE_NORMAL``; must start with ``_``). ``space``: ``object`` or ``tangent`` (default :data:`DEFAULT_SPACE`).
+    ``encoding``: one of :data:`ENCODINGS` for the target (default the first). ``width``: COLOR alpha: a number in
+    [0, 1], or a channel component to copy (``color.r``, ``color:1.a``, ``_WIDTH``, ``_WIDTH.x``); default: keep the
+    channel's alpha, else 1. ``scope``: ``primitive``, ``mesh`` (default), ``scene``. ``weighting``: ``angle``
+    (default), ``area``, ``uniform``. ``weld_tolerance``: model units, 0 (default) = exact. ``morph_targets``: write
+    morph-target deltas (default True). ``overwrite``: allow replacing channels that hold data (default False).
+    """
+
+    preset: str | None = None
+    target: str | None = None
+    name: str | None = None
+    space: str | None = None
+    encoding: str | None = None
+    width: float | str | None = None
+    scope: str = "mesh"
+    weighting: str = "angle"
+    weld_tolerance: float = 0.0
+    morph_targets: bool = True
+    overwrite: bool = False
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Options resolved against the preset and defaults: the channel, its space and encoding, the width source."""
+
+    target: str
+    channel: str
+    set_index: int
+    space: str
+    encoding: str
+    width: float | str | None
+
+    @property
+    def decode(self) -> str:
+        return DECODE[(self.target, self.encoding)].replace("ATTRIBUTE", self.channel)
+
+
+def plan_of(options: Options) -> Plan:
+    """Resolve and check ``options`` (a :class:`ToonprepError` names the bad one)."""
+    preset: dict[str, Any] = {}
+    if options.preset is not None:
+        require(options.preset in PRESETS, f"unknown preset {options.preset!r}; presets: {', '.join(PRESETS)}")
+        preset = PRESETS[options.preset]
+
+    def pick(key: str, default: Any) -> Any:
+        value = getattr(options, key)
+        return value if value is not None else preset.get(key, default)
+
+    target_text = str(pick("target", "attribute"))
+    match = re.fullmatch(r"(attribute|tangent|color|uv)(?::(\d+))?", target_text)
+    require(match is not None, f"target must be attribute, tangent, color[:N] or uv[:N], got {target_text!r}")
+    target, number = match.group(1), match.group(2)
+    require(number is None or target in ("color", "uv"), f"only color and uv targets take a set number: {target_text}")
+    set_index = int(number or 0)
+    name = pick("name", None)
+    require(name is None or target == "attribute", "name applies to the attribute target only")
+    if target == "attribute":
+        name = name or "_OUTLINE_NORMAL"
+        require(re.fullmatch(r"_[A-Za-z0-9_]+", name) is not None,
+                f"a custom attribute name must start with '_' and use letters, digits and '_', got {name!r}")
+        channel = name
+    else:
+        channel = {"tangent": "TANGENT", "color": f"COLOR_{set_index}", "uv": f"TEXCOORD_{set_index}"}[target]
+    space = pick("space", DEFAULT_SPACE[target])
+    require(space in SPACES, f"space must be object or tangent, got {space!r}")
+    require(not (target == "tangent" and space == "tangent"), "the tangent target stores object-space normals only")
+    encoding = pick("encoding", ENCODINGS[target][0])
+    if target == "uv" and encoding == "float":
+        encoding = "octahedral"  # uv is always octahedral; float names its plain form
+    require(encoding in ENCODINGS[target],
+            f"encoding for the {target} target must be one of {', '.join(ENCODINGS[target])}, got {encoding!r}")
+    width = pick("width", None)
+    require(width is None or target == "color", "width is stored in COLOR alpha: it needs a color target")
+    if isinstance(width, str):
+        try:
+            width = float(width)
+        except ValueError:
+            require(_WIDTH_SOURCE.fullmatch(width) is not None,
+                    f"width must be a number in [0, 1] or a channel such as color.r or _WIDTH, got {width!r}")
+    if isinstance(width, float):
+        require(0.0 <= width <= 1.0, f"width must lie in [0, 1], got {width}")
+    require(options.scope in SCOPES, f"scope must be one of {', '.join(SCOPES)}, got {options.scope!r}")
+    require(options.weighting in WEIGHTINGS, f"weighting must be one of {', '.join(WEIGHTINGS)}")
+    require(np.isfinite(options.weld_tolerance) and options.weld_tolerance >= 0, "weld tolerance must be >= 0")
+    return Plan(target, channel, set_index, space, encoding, width)
+
+
+_WIDTH_SOURCE = re.compile(r"(?:color(?::(\d+))?\.([rgba]))|(?:(_[A-Za-z0-9_]+)(?:\.([xyzw]))?)")
+
+
+@dataclass
+class _Job:
+    """One primitive: what it needs and what it gets."""
+
+    prim: Primitive
+    ours: set[str]  # channels a previous run wrote
+    normals: np.ndarray | None
+    tangents: np.ndarray | None = None  # (n, 4) frame for tangent space
+    generate_tangents_from: str | None = None  # TEXCOORD_k the generated TANGENT comes from
+    fill: list[str] = field(default_factory=list)  # missing lower COLOR/TEXCOORD sets
+    width: np.ndarray | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+def apply(doc: Document, options: Options) -> dict[str, Any]:
+    """Bake into every triangle primitive with POSITION; returns the report (see :func:`_report_row`)."""
+    plan = plan_of(options)
+    prims = [p for p in doc.primitives(triangles_only=True) if "POSITION" in p.attributes and p.vertex_count > 0]
+    jobs = [_prepare(prim, plan, options) for prim in prims]  # every refusal happens before any change
+    notes: list[str] = []
+    results = _outline_by_scope(doc, prims, options, notes)
+    rows = [_store(job, plan, options, *results[i]) for i, job in enumerate(jobs)]
+    doc.record_step(NAME, dataclasses.asdict(options))
+    changed = sum(row["changed"] for row in rows)
+    return {
+        "primitives": rows,
+        "channel": plan.channel,
+        "space": plan.space,
+        "encoding": plan.encoding,
+        "decode": plan.decode,
+        "notes": notes,
+        "totals": {"primitives": len(rows), "vertices": sum(r["vertices"] for r in rows), "changed": changed},
+    }
+
+
+# ------------------------------------------------------------------------------------------------ checks
+def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
+    record = _record(prim)
+    ours = set(record.get("channels", [])) if record else set()
+    job = _Job(prim, ours, prim.normals)
+    if job.normals is not None and not np.isfinite(job.normals).all():
+        bad = ~np.isfinite(job.normals).all(axis=1)
+        job.normals = np.where(bad[:, None], 0.0, job.normals).astype(np.float32)
+        job.notes.append(f"{int(bad.sum())} NORMAL values are NaN or infinite: treated as zero")
+    channel = plan.channel
+    if channel in prim.attributes and channel not in ours and not options.overwrite:
+        raise ToonprepError(f"{prim.label}: {channel} already holds {_what(prim, channel)}; pass --overwrite to "
+                            f"replace it, or choose another target")
+    require(plan.target != "tangent" or job.normals is not None,
+            f"{prim.label} has no NORMAL, and glTF ignores TANGENT without NORMAL: choose another target")
+    if plan.target == "tangent" and not options.overwrite and _normal_texture(prim):  # even over our own TANGENT
+        raise ToonprepError(f"{prim.label}: its material has a normal texture, which needs TANGENT for the normal "
+                            f"map's frame; pass --overwrite to store the outline normal there anyway")
+    if plan.target in ("color", "uv"):
+        prefix = channel.rsplit("_", 1)[0]
+        lower = [f"{prefix}_{k}" for k in range(plan.set_index)]
+        job.fill = [name for name in lower if name not in prim.attributes or name in ours]
+    if plan.space == "tangent":
+        require(job.normals is not None, f"{prim.label} has no NORMAL: tangent space needs the lighting normals "
+                                         f"(glTF ignores TANGENT without NORMAL); use --space object")
+        if "TANGENT" in prim.attributes and "TANGENT" not in ours:  # ours: generated, or outline normals
+            job.tangents = prim.attribute("TANGENT").astype(np.float64)
+            require(job.tangents.shape == (prim.vertex_count, 4), f"{prim.label}: TANGENT is not a VEC4")
+            no_frame = int((np.linalg.norm(np.cross(_unit(job.normals.astype(np.float64)),
+                                                    _unit(job.tangents[:, :3])), axis=1) < 1e-6).sum())
+            if no_frame:
+                job.notes.append(f"{no_frame} vertices have a TANGENT along NORMAL (or zero): no tangent frame, "
+                                 f"so shaders cannot decode their outline normal (stored for a substitute frame)")
+        else:
+            uv = f"TEXCOORD_{(_normal_texture(prim) or {}).get('texCoord', 0)}"
+            require(uv != channel, f"{prim.label} has no TANGENT, and {uv}, which tangents would be built from, is "
+                                   f"the target: choose another uv set or --space object")
+            require(uv in prim.attributes,
+                    f"{prim.label} has no TANGENT and no {uv} to build tangents from; use --space object")
+            job.generate_tangents_from = uv
+            job.tangents = _generate_tangents(prim, job.normals, uv)
+    if isinstance(plan.width, str):
+        job.width = _read_width(prim, plan.width)
+    return job
+
+
+def _record(prim: Primitive) -> dict[str, Any] | None:
+    extras = prim.json.get("extras")
+    entry = extras.get("toonprep", {}).get(RECORD) if isinstance(extras, dict) else None
+    return entry if isinstance(entry, dict) else None
+
+
+def _normal_texture(prim: Primitive) -> dict[str, Any] | None:
+    material = prim.material or {}
+    texture = material.get("normalTexture")
+    return texture if isinstance(texture, dict) else None
+
+
+def _what(prim: Primitive, channel: str) -> str:
+    if channel.startswith("COLOR_"):
+        return "vertex colours" + (" (COLOR_0 multiplies the base colour)" if channel == "COLOR_0" else "")
+    if channel.startswith("TEXCOORD_"):
+        used = sorted(_textures_on(prim.material or {}, int(channel.split("_")[1])))
+        return "texture coordinates" + (f" used by the material's {', '.join(used)}" if used else "")
+    if channel == "TANGENT":
+        return "tangents"
+    return "data"
+
+
+def _textures_on(node: Any, texcoord: int) -> set[str]:
+    """Names of the texture references (``{"index": i, "texCoord": k}``) in a material that read set ``texcoord``."""
+    found: set[str] = set()
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if isinstance(value, dict) and "index" in value and value.get("texCoord", 0) == texcoord:
+                found.add(key)
+            found |= _textures_on(value, texcoord)
+    return found
+
+
+def _read_width(prim: Primitive, source: str) -> np.ndarray:
+    match = _WIDTH_SOURCE.fullmatch(source)
+    assert match is not None  # checked by plan_of
+    if match.group(2) is not None:
+        name, component = f"COLOR_{match.group(1) or 0}", "rgba".index(match.group(2))
+    else:
+        name, component = match.group(3), "xyzw".index(match.group(4) or "x")
+    values = prim.attribute(name)
+    require(values is not None, f"{prim.label} has no {name} to read the width from")
+    values = values.reshape(values.shape[0], -1)
+    require(component < values.shape[1], f"{prim.label}: {name} has no component {source.rsplit('.', 1)[-1]}")
+    width = values[:, component].astype(np.float64)
+    require(bool(np.isfinite(width).all()), f"{prim.label}: {name} holds NaN or infinite values")
+    return np.clip(width, 0.0, 1.0)
+
+
+# ------------------------------------------------------------------------------------------------ computing
+def _outline_by_scope(
+    doc: Document, prims: list[Primitive], options: Options, notes: list[str]
+) -> list[tuple[np.ndarray, dict[int, np.ndarray], int]]:
+    """Per primitive: (outline normals (n, 3) float32 object space, {target: morphed outline normals}, groups)."""
+    by_mesh: dict[int, list[int]] = {}
+    for i, prim in enumerate(prims):
+        by_mesh.setdefault(prim.mesh_index, []).append(i)
+    if options.scope == "primitive":
+        sets = [[(i, None)] for i in range(len(prims))]
+    elif options.scope == "mesh":
+        sets = [[(i, None) for i in members] for members in by_mesh.values()]
+    else:
+        world: dict[int, np.ndarray] = {}
+        first_node: dict[int, int] = {}
+        for instance in mesh_instances(doc):
+            if instance.mesh in world:
+                notes.append(f"mesh {instance.mesh} is drawn by several nodes: welded where node "
+                             f"{first_node[instance.mesh]} puts it")
+                continue
+            world[instance.mesh], first_node[instance.mesh] = instance.world, instance.node
+        scene = [(i, world[m]) for m, members in by_mesh.items() if m in world for i in members]
+        alone = [m for m in by_mesh if m not in world]
+        if alone:
+            notes.append(f"mesh(es) {', '.join(map(str, alone))} are not in the scene: welded per mesh")
+        sets = ([scene] if scene else []) + [[(i, None) for i in by_mesh[m]] for m in alone]
+    results: list[Any] = [None] * len(prims)
+    for members in sets:
+        for i, result in _bake_set([prims[i] for i, _ in members], [m for _, m in members], options):
+            results[members[i][0]] = result
+    return results
+
+
+def _bake_set(
+    prims: list[Primitive], matrices: list[np.ndarray | None], options: Options
+) -> list[tuple[int, tuple[np.ndarray, dict[int, np.ndarray], int]]]:
+    """Weld the primitives together (in world space where a matrix is given) and compute their outline normals."""
+    base = [prim.positions for prim in prims]
+    normals = [prim.normals for prim in prims]
+    triangles, start = [], 0
+    for prim, matrix in zip(prims, matrices, strict=True):
+        tri = prim.triangles + start
+        if matrix is not None and np.linalg.det(matrix[:3, :3]) < 0:
+            tri = tri[:, [0, 2, 1]]  # a mirroring node flips the front faces (glTF 3.7.4)
+        triangles.append(tri)
+        start += prim.vertex_count
+    all_triangles = np.concatenate(triangles)
+    fallback = None
+    if any(n is not None for n in normals):
+        fallback = np.concatenate([
+            _to_world_normals(n if n is not None else np.zeros((len(p), 3)), m)
+            for n, p, m in zip(normals, base, matrices, strict=True)
+        ])
+    points = np.concatenate([_to_world_points(p, m) for p, m in zip(base, matrices, strict=True)])
+    groups, _ = weld_positions(points, options.weld_tolerance, all_triangles if options.weld_tolerance > 0 else None)
+    world = outline_normals(points, all_triangles, groups, options.weighting, fallback)
+    offsets = np.cumsum([0] + [p.vertex_count for p in prims])
+    morphed: list[dict[int, np.ndarray]] = [{} for _ in prims]
+    if options.morph_targets:
+        for mesh in sorted({p.mesh_index for p in prims}):
+            members = [k for k, p in enumerate(prims) if p.mesh_index == mesh]
+            for t in range(prims[members[0]].target_count):
+                deltas = {k: prims[k].target_attribute(t, "POSITION") for k in members}
+                if all(d is None or not d.any() for d in deltas.values()):
+                    continue
+                moved = points.copy()
+                for k, delta in deltas.items():
+                    if delta is not None:
+                        moved[offsets[k]:offsets[k + 1]] = _to_world_points(base[k] + delta, matrices[k])
+                shape = outline_normals(moved, all_triangles, groups, options.weighting, fallback)
+                for k in members:
+                    morphed[k][t] = _to_object_normals(shape[offsets[k]:offsets[k + 1]], matrices[k])
+    out = []
+    for k, matrix in enumerate(matrices):
+        part = slice(offsets[k], offsets[k + 1])
+        count = int(np.count_nonzero(np.bincount(groups[part])))
+        out.append((k, (_to_object_normals(world[part], matrix), morphed[k], count)))
+    return out
+
+
+def _to_world_points(points: np.ndarray, matrix: np.ndarray | None) -> np.ndarray:
+    if matrix is None:
+        return points
+    return points.astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def _to_world_normals(normals: np.ndarray, matrix: np.ndarray | None) -> np.ndarray:
+    if matrix is None:
+        return normals
+    return _unit(normals.astype(np.float64) @ np.linalg.inv(matrix[:3, :3]))  # inverse transpose, on row vectors
+
+
+def _to_object_normals(normals: np.ndarray, matrix: np.ndarray | None) -> np.ndarray:
+    if matrix is None:
+        return normals
+    return _unit(normals.astype(np.float64) @ matrix[:3, :3]).astype(np.float32)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows normalised; zero rows stay zero."""
+    length = np.sqrt(np.einsum("ij,ij->i", v, v))[:, None]
+    return v / np.where(length > 0, length, 1.0)
+
+
+# ------------------------------------------------------------------------------------------------ storing
+def _store(
+    job: _Job, plan: Plan, options: Options, outline: np.ndarray, morphed: dict[int, np.ndarray], groups: int
+) -> dict[str, Any]:
+    prim = job.prim
+    written = [plan.channel]
+    if job.generate_tangents_from is not None:
+        prim.set_attribute("TANGENT", job.tangents.astype(np.float32))
+        written.insert(0, "TANGENT")
+        job.notes.append(f"TANGENT generated from NORMAL and {job.generate_tangents_from} (MikkTSpace-style)")
+    for name in job.fill:
+        count = prim.vertex_count
+        if name.startswith("COLOR_"):
+            prim.set_attribute(name, np.full((count, 4), 255, np.uint8), normalized=True)
+        else:
+            prim.set_attribute(name, np.zeros((count, 2), np.float32))
+        written.insert(-1, name)
+        kind = "white" if name.startswith("COLOR_") else "zero"
+        job.notes.append(f"{name} added ({kind}): glTF needs contiguous {name.split('_')[0]} sets")
+    existing = prim.attribute(plan.channel) if plan.channel in prim.attributes else None
+    code = _encode(plan, job, outline, job.normals, job.tangents, existing)[0]
+    prim.remove_attribute(plan.channel)  # also drops the old channel's morph deltas
+    _set(prim, plan, code)
+    stored = _decoded(plan, code)
+    deltas = 0
+    for t, shape in sorted(morphed.items()):
+        normals_t, tangents_t = _morphed_frame(prim, t, job)
+        delta = _encode(plan, job, shape, normals_t, tangents_t, existing)[1] - stored
+        if plan.target == "color":
+            delta[:, 3] = 0.0  # the width does not morph
+        if np.abs(delta).max() > 0:
+            prim.set_target_attribute(t, plan.channel, delta.astype(np.float32))
+            deltas += 1
+    for stale in sorted(job.ours - set(written)):
+        prim.remove_attribute(stale)
+    record = {"channels": written, "space": plan.space, "encoding": plan.encoding, "scope": options.scope}
+    prim.toonprep_extras()[RECORD] = record
+    return _report_row(job, plan, outline, groups, deltas)
+
+
+def _generate_tangents(prim: Primitive, normals: np.ndarray, uv_name: str) -> np.ndarray:
+    uv = prim.attribute(uv_name).astype(np.float64)
+    flipped = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)  # glTF v points down; the normal map's +Y is up
+    return generate_tangents(prim.positions, normals, flipped, prim.triangles).astype(np.float64)
+
+
+def _morphed_frame(prim: Primitive, t: int, job: _Job) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """NORMAL and TANGENT of morph target ``t`` at weight 1 (the base frame where the target has no delta)."""
+    normals, tangents = job.normals, job.tangents
+    d_normal = prim.target_attribute(t, "NORMAL")
+    if normals is not None and d_normal is not None:
+        normals = normals + d_normal
+    d_tangent = prim.target_attribute(t, "TANGENT") if job.generate_tangents_from is None else None
+    if tangents is not None and d_tangent is not None:
+        tangents = tangents.copy()
+        tangents[:, :3] += d_tangent
+    return normals, tangents
+
+
+def _encode(
+    plan: Plan, job: _Job, n: np.ndarray, normals: np.ndarray | None, tangents: np.ndarray | None,
+    existing: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(what the accessor stores, the exact value it stands for, as the accessor decodes) for normals ``n``."""
+    local = to_tangent_space(n, normals, tangents).astype(np.float64) if plan.space == "tangent" else n
+    count = n.shape[0]
+    if plan.target == "attribute":
+        return local, local
+    if plan.target == "tangent":
+        w = existing[:, 3:4] if existing is not None and existing.shape[1] == 4 else np.ones((count, 1))
+        value = np.concatenate([local, np.where(w < 0, -1.0, 1.0)], axis=1)
+        return value, value[:, :3]
+    if plan.target == "color":
+        if job.width is not None:
+            alpha = job.width
+        elif isinstance(plan.width, float):
+            alpha = np.full(count, plan.width)
+        elif existing is not None and existing.reshape(count, -1).shape[1] == 4:
+            alpha = existing.reshape(count, -1)[:, 3].astype(np.float64)
+        else:
+            alpha = np.ones(count)
+        rgba = np.concatenate([encode_unit_to_color(np.clip(local, -1.0, 1.0)), alpha[:, None]], axis=1)
+        if plan.encoding == "float":
+            return rgba, rgba
+        bits = 8 if plan.encoding == "unorm8" else 16
+        return quantize_unorm(rgba, bits), rgba
+    if plan.encoding == "octahedral":
+        coordinates = octahedral_encode(local)
+        return coordinates, coordinates
+    codes = octahedral_encode_unorm(local, 16)
+    return codes, octahedral_encode(local) * 0.5 + 0.5
+
+
+def _decoded(plan: Plan, code: np.ndarray) -> np.ndarray:
+    """What the accessor holding ``code`` decodes to (the morph deltas are taken against it)."""
+    if code.dtype.kind == "u":
+        return code / float(np.iinfo(code.dtype).max)
+    return code[:, :3] if plan.target == "tangent" else code
+
+
+def _set(prim: Primitive, plan: Plan, code: np.ndarray) -> None:
+    if code.dtype == np.uint8:
+        prim.set_attribute(plan.channel, code, component_type=UNSIGNED_BYTE, normalized=True)
+    elif code.dtype == np.uint16:
+        prim.set_attribute(plan.channel, code, component_type=UNSIGNED_SHORT, normalized=True)
+    else:
+        prim.set_attribute(plan.channel, code.astype(np.float32))
+
+
+def _report_row(job: _Job, plan: Plan, outline: np.ndarray, groups: int, deltas: int) -> dict[str, Any]:
+    """vertices, weld groups, vertices whose outline normal differs from the lighting normal by more than 0.01
+    degrees, the largest such angle, the channel written, morph-target deltas written, notes."""
+    prim = job.prim
+    if job.normals is not None:
+        angle = _angle_degrees(job.normals, outline)
+        changed = int((angle > _CHANGED_DEGREES).sum())
+        largest = float(angle.max()) if angle.size else 0.0
+    else:
+        job.notes.append("no NORMAL: lit flat (glTF); compared with face normals")
+        triangles = prim.triangles
+        corner = _angle_degrees(np.repeat(face_normals(prim.positions, triangles), 3, axis=0),
+                                outline[triangles.reshape(-1)])
+        moved = np.zeros(prim.vertex_count, dtype=bool)
+        moved[triangles.reshape(-1)[corner > _CHANGED_DEGREES]] = True
+        changed = int(moved.sum())
+        largest = float(corner.max()) if corner.size else 0.0
+    return {
+        "mesh": prim.mesh_index,
+        "primitive": prim.index,
+        "label": prim.label,
+        "vertices": prim.vertex_count,
+        "weld_groups": groups,
+        "changed": changed,
+        "max_angle_deg": round(largest, 4),
+        "channel": plan.channel,
+        "morph_target_deltas": deltas,
+        "notes": job.notes,
+    }
+
+
+def _angle_degrees(a: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """Angles between the directions of rows of ``a`` and of unit rows ``unit`` (a zero row of ``a`` gives 60).
+
+    From the chord between the unit vectors, ``2 asin(|a - b| / 2)``, which stays accurate for small angles."""
+    d = _unit(np.asarray(a, dtype=np.float32)) - unit
+    chord = np.sqrt(np.einsum("ij,ij->i", d, d))
+    return np.degrees(2.0 * np.arcsin(np.minimum(chord * 0.5, 1.0)))
