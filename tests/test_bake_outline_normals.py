@@ -260,12 +260,25 @@ def test_channels_with_data_need_overwrite():
     assert doc.primitives()[0].attribute("COLOR_0").shape[1] == 4
 
 
-def test_missing_normals_or_uvs_are_refused_for_tangent_space_only():
-    fox = load(corpus_model("Fox.glb"))
-    with pytest.raises(ToonprepError, match="has no NORMAL: tangent space"):
-        apply(fox, Options(preset="liltoon"))
-    report = apply(fox, Options())
-    assert "no NORMAL" in report["primitives"][0]["notes"][0]
+def test_missing_normals_are_computed_and_missing_uvs_refused_for_tangent_space():
+    fox = load(corpus_model("Fox.glb"))  # skinned, no NORMAL, every triangle has its own vertices
+    report = apply(fox, Options(preset="liltoon"))
+    assert "flat face normals" in report["primitives"][0]["notes"][0]
+    prim = fox.primitives()[0]
+    p, t = prim.positions.astype(np.float64), prim.triangles
+    face = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+    face /= np.linalg.norm(face, axis=1, keepdims=True)
+    np.testing.assert_allclose(prim.normals[t[:, 0]], face, atol=1e-5)
+    import igl
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)  # shared vertices: flat would need splits
+    doc = new_document()
+    add_mesh(doc, "ball", {"POSITION": sphere.vertices}, sphere.faces)
+    report = apply(doc, Options())
+    assert "angle-weighted vertex normals" in report["primitives"][0]["notes"][0]
+    expected = igl.per_vertex_normals(sphere.vertices, sphere.faces, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+    np.testing.assert_allclose(doc.primitives()[0].normals, expected, atol=1e-5)
     with pytest.raises(ToonprepError, match="no TANGENT and no TEXCOORD_0"):
         apply(load(corpus_model("Box.glb")), Options(preset="unity-uv"))
     with pytest.raises(ToonprepError, match="which tangents would be built from, is the target"):
@@ -319,7 +332,7 @@ VARIANTS = {
     "color1-object": Options(target="color:1", space="object", encoding="unorm16", width=0.5, overwrite=True),
     "uv0-object": Options(target="uv:0", space="object", encoding="unorm16", overwrite=True, scope="scene"),
 }
-NOT_APPLICABLE = ("has no NORMAL", "no TANGENT and no TEXCOORD")
+NOT_APPLICABLE = ("no TANGENT and no TEXCOORD",)
 
 
 def referenced(doc) -> dict[tuple, tuple[dict, np.ndarray]]:

@@ -50,7 +50,7 @@ import numpy as np
 
 from toonprep.errors import ToonprepError, require
 from toonprep.geometry.encodings import encode_unit_to_color, octahedral_encode, octahedral_encode_unorm, quantize_unorm
-from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals
+from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals, vertex_normals
 from toonprep.geometry.tangents import generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
@@ -198,6 +198,7 @@ class _Job:
     fill: list[str] = field(default_factory=list)  # missing lower COLOR/TEXCOORD sets
     width: np.ndarray | None = None
     notes: list[str] = field(default_factory=list)
+    computed_normals: bool = False  # the primitive had no NORMAL: the computed one is written too
 
 
 def apply(doc: Document, options: Options) -> dict[str, Any]:
@@ -226,6 +227,10 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     record = _record(prim)
     ours = set(record.get("channels", [])) if record else set()
     job = _Job(prim, ours, prim.normals)
+    if job.normals is None or "NORMAL" in ours:
+        job.normals, note = missing_normals(prim.positions, prim.triangles)
+        job.computed_normals = True
+        job.notes.append(note)
     if job.normals is not None and not np.isfinite(job.normals).all():
         bad = ~np.isfinite(job.normals).all(axis=1)
         job.normals = np.where(bad[:, None], 0.0, job.normals).astype(np.float32)
@@ -234,8 +239,6 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     if channel in prim.attributes and channel not in ours and not options.overwrite:
         raise ToonprepError(f"{prim.label}: {channel} already holds {_what(prim, channel)}; pass --overwrite to "
                             f"replace it, or choose another target")
-    require(plan.target != "tangent" or job.normals is not None,
-            f"{prim.label} has no NORMAL, and glTF ignores TANGENT without NORMAL: choose another target")
     if plan.target == "tangent" and not options.overwrite and _normal_texture(prim):  # even over our own TANGENT
         raise ToonprepError(f"{prim.label}: its material has a normal texture, which needs TANGENT for the normal "
                             f"map's frame; pass --overwrite to store the outline normal there anyway")
@@ -244,8 +247,6 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
         lower = [f"{prefix}_{k}" for k in range(plan.set_index)]
         job.fill = [name for name in lower if name not in prim.attributes or name in ours]
     if plan.space == "tangent":
-        require(job.normals is not None, f"{prim.label} has no NORMAL: tangent space needs the lighting normals "
-                                         f"(glTF ignores TANGENT without NORMAL); use --space object")
         if "TANGENT" in prim.attributes and "TANGENT" not in ours:  # ours: generated, or outline normals
             job.tangents = prim.attribute("TANGENT").astype(np.float64)
             require(job.tangents.shape == (prim.vertex_count, 4), f"{prim.label}: TANGENT is not a VEC4")
@@ -265,6 +266,29 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     if isinstance(plan.width, str):
         job.width = _read_width(prim, plan.width)
     return job
+
+
+def missing_normals(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, str]:
+    """NORMAL for a primitive that has none, and the note saying which kind it is.
+
+    glTF shades such a primitive flat. Flat normals are exact per vertex when every vertex belongs only to faces
+    of one direction (a fully split mesh, as exporters write flat-shaded models); otherwise flat shading would need
+    split vertices, and the corner-angle weighted vertex normals are used instead.
+    """
+    faces = face_normals(positions, triangles)
+    flat = np.zeros((len(positions), 3), np.float32)
+    flat[triangles.reshape(-1)] = np.repeat(faces, 3, axis=0)
+    agree = np.einsum("ij,ij->i", flat[triangles.reshape(-1)], np.repeat(faces, 3, axis=0)) > 1 - 1e-6
+    live = np.repeat(np.abs(faces).sum(axis=1) > 0, 3)
+    if np.all(agree | ~live):
+        used = np.zeros(len(positions), bool)
+        used[triangles.reshape(-1)[live]] = True
+        if used.all():
+            return flat, ("no NORMAL: wrote flat face normals (each vertex lies on faces of one direction), "
+                          "as glTF shades it")
+    smooth = vertex_normals(positions, triangles, "angle")
+    return smooth, ("no NORMAL: wrote angle-weighted vertex normals (flat shading, glTF's default, would need "
+                    "split vertices here)")
 
 
 def _record(prim: Primitive) -> dict[str, Any] | None:
@@ -427,6 +451,9 @@ def _store(
 ) -> dict[str, Any]:
     prim = job.prim
     written = [plan.channel]
+    if job.computed_normals:
+        prim.set_attribute("NORMAL", job.normals)
+        written.insert(0, "NORMAL")
     if job.generate_tangents_from is not None:
         prim.set_attribute("TANGENT", job.tangents.astype(np.float32))
         written.insert(0, "TANGENT")
@@ -534,19 +561,9 @@ def _report_row(job: _Job, plan: Plan, outline: np.ndarray, groups: int, deltas:
     """vertices, weld groups, vertices whose outline normal differs from the lighting normal by more than 0.01
     degrees, the largest such angle, the channel written, morph-target deltas written, notes."""
     prim = job.prim
-    if job.normals is not None:
-        angle = _angle_degrees(job.normals, outline)
-        changed = int((angle > _CHANGED_DEGREES).sum())
-        largest = float(angle.max()) if angle.size else 0.0
-    else:
-        job.notes.append("no NORMAL: lit flat (glTF); compared with face normals")
-        triangles = prim.triangles
-        corner = _angle_degrees(np.repeat(face_normals(prim.positions, triangles), 3, axis=0),
-                                outline[triangles.reshape(-1)])
-        moved = np.zeros(prim.vertex_count, dtype=bool)
-        moved[triangles.reshape(-1)[corner > _CHANGED_DEGREES]] = True
-        changed = int(moved.sum())
-        largest = float(corner.max()) if corner.size else 0.0
+    angle = _angle_degrees(job.normals, outline)
+    changed = int((angle > _CHANGED_DEGREES).sum())
+    largest = float(angle.max()) if angle.size else 0.0
     return {
         "mesh": prim.mesh_index,
         "primitive": prim.index,
