@@ -1,6 +1,6 @@
 #version 330 core
-// toonprep screen-space edges: a post-process on the depth buffer and the view-normal buffer (toon.frag
-// output 1). Draw over the colour buffer with alpha blending, depth testing off.
+// toonprep screen-space edges (stages: fullscreen.vert, this): a post-process on the depth buffer and the
+// view-normal buffer (toon.frag output 1). Draw over the colour buffer with alpha blending, depth testing off.
 //
 //   gradient   Sobel 3x3 (u_operator = 0; divided by 4, so a step of height h reads h) or
 //              Roberts cross 2x2 (u_operator = 1) of two signals:

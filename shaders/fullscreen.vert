@@ -1,6 +1,6 @@
 #version 330 core
-// toonprep screen-space edges, vertex stage: one triangle that covers the screen (no vertex buffer; draw 3
-// vertices). Stage two is edges_post.frag.
+// toonprep full-screen pass, vertex stage: one triangle that covers the screen, from gl_VertexID alone (draw 3
+// vertices, no vertex buffer). Used by edges_post.frag and srgb_encode.frag.
 
 void main()
 {

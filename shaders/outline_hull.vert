@@ -23,6 +23,7 @@ uniform vec3 u_camera_position;
 uniform float u_viewport_height;    // pixels
 
 uniform int u_outline_encoding;     // OUTLINE_* in outline_normal.glsl
+uniform bool u_outline_tangent_space; // n is in the TANGENT frame (else object space)
 uniform bool u_outline_unorm;       // octahedral TEXCOORD stored as unorm ([0,1] -> [-1,1])
 uniform float u_outline_width;
 uniform bool u_outline_screen_space;
@@ -36,7 +37,8 @@ in vec4 in_color;       // COLOR_0; its alpha is the width mask unless the outli
 
 void main()
 {
-    vec3 n_object = outline_direction(u_outline_encoding, u_outline_unorm, in_outline, in_normal, in_tangent);
+    vec3 n_object = outline_direction(u_outline_encoding, u_outline_tangent_space, u_outline_unorm, in_outline,
+                                      in_normal, in_tangent);
     float len = length(n_object);
     vec3 n_world = len > 0.0 ? normalize(u_normal_matrix * n_object) * len : vec3(0.0);
 

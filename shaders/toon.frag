@@ -2,7 +2,8 @@
 // toonprep toon surface, fragment stage. All colours are linear; the render target does the sRGB encoding.
 //
 //   diffuse   I = max(N.L, 0), banded  D = max(ceil(I * B) / B, a)            (B = u_bands, a = u_ambient)
-//             or with a ramp texture   D = ramp(u), u = 0.5 * N.L + 0.5 (half-Lambert) or u = max(N.L, 0)
+//             or with a ramp texture   D = k * ramp(u, v), u = 0.5 * N.L + 0.5 (half-Lambert) or max(N.L, 0)
+//             (k = u_ramp_scale: 2 for a TF2-style lightwarp; v = u_ramp_v, the row)
 //             (B <= 0 gives smooth Lambert max(I, a); with a = 0.12, bands k/B below a merge into the floor)
 //   specular  S = step(t, pow(max(N.H, 0), p))                                 (hard on/off highlight)
 //   rim       R = smoothstep(r0, r1, 1 - max(N.V, 0))                          (Fresnel rim, 0.55..1.0)
@@ -19,7 +20,9 @@ uniform int u_bands;
 uniform float u_ambient;
 uniform bool u_use_ramp;
 uniform bool u_ramp_half_lambert;
-uniform sampler2D u_ramp;           // sampled along U at v = 0.5
+uniform float u_ramp_scale;
+uniform float u_ramp_v;
+uniform sampler2D u_ramp;           // nearest filter, clamp to edge, no mipmaps (texel i covers [i/W, (i+1)/W])
 
 uniform vec4 u_base_color_factor;
 uniform bool u_has_base_color_texture;
@@ -64,7 +67,7 @@ void main()
     vec3 diffuse;
     if (u_use_ramp) {
         float u = u_ramp_half_lambert ? 0.5 * n_dot_l + 0.5 : max(n_dot_l, 0.0);
-        diffuse = texture(u_ramp, vec2(u, 0.5)).rgb;
+        diffuse = u_ramp_scale * texture(u_ramp, vec2(u, u_ramp_v)).rgb;
     } else {
         float I = max(n_dot_l, 0.0);
         if (u_bands > 0)

@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from toonprep.errors import ToonprepError, require
 
@@ -40,15 +40,17 @@ def as_vectors(name: str, array: np.ndarray) -> np.ndarray:
     return values
 
 
-def _vector(name: str, value, length: int = 3) -> np.ndarray:
+def as_vector(name: str, value, length: int = 3) -> np.ndarray:
+    """``value`` as a read-only finite float64 vector of ``length`` numbers, or raise :class:`ToonprepError`."""
     array = np.asarray(value, dtype=np.float64).reshape(-1)
     require(array.shape == (length,) and bool(np.isfinite(array).all()), f"{name} must be {length} finite numbers")
     array.setflags(write=False)
     return array
 
 
-def _unit(name: str, value) -> np.ndarray:
-    array = _vector(name, value)
+def as_unit(name: str, value) -> np.ndarray:
+    """``value`` (3 finite numbers, not all zero) normalised, read-only float64; else :class:`ToonprepError`."""
+    array = as_vector(name, value)
     length = float(np.linalg.norm(array))
     require(length > 0.0, f"{name} must not be the zero vector")
     array = array / length
@@ -169,10 +171,12 @@ def _box_interval(origins, directions, half_extents):
 
 
 def _union(intervals) -> tuple[np.ndarray, np.ndarray]:
-    """Union of line intervals of convex pieces whose union is convex: min of entries, max of exits."""
-    t_in = np.minimum.reduce([interval[0] for interval in intervals])
-    t_out = np.maximum.reduce([interval[1] for interval in intervals])
-    return t_in, t_out
+    """Union of line intervals of convex pieces whose union is convex: min of entries, max of exits (of the pieces
+    the line meets)."""
+    entries = np.array([interval[0] for interval in intervals])
+    exits = np.array([interval[1] for interval in intervals])
+    meets = entries <= exits
+    return np.where(meets, entries, _EMPTY[0]).min(axis=0), np.where(meets, exits, _EMPTY[1]).max(axis=0)
 
 
 class _Proxy:
@@ -212,13 +216,13 @@ class _Proxy:
 
 @dataclass(frozen=True, eq=False)
 class Sphere(_Proxy):
-    """Sphere of ``radius`` around ``centre``. At the centre itself the closest point is ``centre + radius * (0,0,1)``."""
+    """Sphere of ``radius`` around ``centre``; for the centre itself the closest point is ``centre + (0,0,radius)``."""
 
     centre: np.ndarray
     radius: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "centre", _vector("sphere centre", self.centre))
+        object.__setattr__(self, "centre", as_vector("sphere centre", self.centre))
         object.__setattr__(self, "radius", _positive("sphere radius", self.radius))
 
     def closest_point_normals(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -243,9 +247,9 @@ class Ellipsoid(_Proxy):
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     def __post_init__(self) -> None:
-        radii = _vector("ellipsoid radii", self.radii)
+        radii = as_vector("ellipsoid radii", self.radii)
         require(bool((radii > 0.0).all()), f"ellipsoid radii must be positive, got {radii.tolist()}")
-        object.__setattr__(self, "centre", _vector("ellipsoid centre", self.centre))
+        object.__setattr__(self, "centre", as_vector("ellipsoid centre", self.centre))
         object.__setattr__(self, "radii", radii)
         object.__setattr__(self, "rotation", _rotation(self.rotation))
 
@@ -268,7 +272,7 @@ class Ellipsoid(_Proxy):
         )
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _ellipsoid_closest_local(points, radii):
     """Closest points on the axis-aligned ellipsoid ``sum(x_k^2/radii_k^2) = 1`` to ``points`` (n,3) float64.
 
@@ -276,10 +280,12 @@ def _ellipsoid_closest_local(points, radii):
     the largest root ``t > -a_min^2`` of ``F(t) = sum (a_k y_k / (a_k^2 + t))^2 - 1``, which is convex and decreasing
     there. With ``s = t + a_min^2`` (no cancellation near the pole), the root lies in ``[lo, hi]`` with
     ``lo = max(0, max_k (a_k |y_k| - a_k^2 + a_min^2))`` (there one term alone is >= 1) and ``hi = a_max |y|``
-    (there every term is small enough), and is found by Newton's method kept inside the bracket (bisection when a
-    step would leave it). When ``y`` has no component along the shortest axes and ``F(-a_min^2) <= 0``, the root does
-    not exist and the closest point lies on the shortest axes' circle of ``t = -a_min^2`` (the degenerate case of
-    Eberly's "Distance from a point to an ellipse, an ellipsoid, or a hyperellipsoid").
+    (there every term is small enough). Newton's method runs on ``phi(s) = (F + 1)^(-1/2) - 1``, which is increasing
+    and concave (a power mean of the affine ``a_k^2 + t``), hence nearly linear, and converges monotonically from
+    ``lo`` in a few steps; it is kept inside the bracket (bisection if a rounded step would leave it). When ``y`` has
+    no component along the shortest axes and ``F(-a_min^2) <= 0``, the root does not exist and the closest point lies
+    on the shortest axes' circle of ``t = -a_min^2`` (the degenerate case of Eberly's "Distance from a point to an
+    ellipse, an ellipsoid, or a hyperellipsoid").
     """
     n = points.shape[0]
     out = np.empty((n, 3))
@@ -287,7 +293,7 @@ def _ellipsoid_closest_local(points, radii):
     a_max = radii.max()
     a2 = radii * radii
     shift = a2 - a_min * a_min  # d_k(s) = shift_k + s
-    for i in range(n):
+    for i in prange(n):
         y = points[i]
         on_short_axes = True
         f0 = -1.0
@@ -317,22 +323,22 @@ def _ellipsoid_closest_local(points, radii):
             norm2 += y[k] * y[k]
         hi = max(lo, a_max * np.sqrt(norm2))
         s = lo
-        for _ in range(200):
-            f = -1.0
-            fp = 0.0
+        for _ in range(100):
+            total = 0.0  # S(s) = F(s) + 1
+            slope = 0.0  # S'(s)
             for k in range(3):
                 if y[k] != 0.0:
                     d = shift[k] + s
                     term = radii[k] * y[k] / d
-                    f += term * term
-                    fp -= 2.0 * term * term / d
-            if f > 0.0:
+                    total += term * term
+                    slope -= 2.0 * term * term / d
+            if total > 1.0:
                 lo = s
-            elif f < 0.0:
+            elif total < 1.0:
                 hi = s
             else:
                 break
-            step = s - f / fp if fp < 0.0 else 0.5 * (lo + hi)
+            step = s + 2.0 * (total - total * np.sqrt(total)) / slope if slope < 0.0 else 0.5 * (lo + hi)
             if not (lo < step < hi):
                 step = 0.5 * (lo + hi)
             if abs(step - s) <= 1e-16 * max(s, 1e-300) or hi - lo <= 2e-16 * hi:
@@ -359,8 +365,8 @@ class Capsule(_Proxy):
     def __post_init__(self) -> None:
         half_length = float(self.half_length)
         require(math.isfinite(half_length) and half_length >= 0.0, "capsule half_length must be a finite number >= 0")
-        object.__setattr__(self, "centre", _vector("capsule centre", self.centre))
-        object.__setattr__(self, "axis", _unit("capsule axis", self.axis))
+        object.__setattr__(self, "centre", as_vector("capsule centre", self.centre))
+        object.__setattr__(self, "axis", as_unit("capsule axis", self.axis))
         object.__setattr__(self, "half_length", half_length)
         object.__setattr__(self, "radius", _positive("capsule radius", self.radius))
 
@@ -394,8 +400,8 @@ class Cylinder(_Proxy):
     radius: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "centre", _vector("cylinder centre", self.centre))
-        object.__setattr__(self, "axis", _unit("cylinder axis", self.axis))
+        object.__setattr__(self, "centre", as_vector("cylinder centre", self.centre))
+        object.__setattr__(self, "axis", as_unit("cylinder axis", self.axis))
         object.__setattr__(self, "half_length", _positive("cylinder half_length", self.half_length, allow_inf=True))
         object.__setattr__(self, "radius", _positive("cylinder radius", self.radius))
 
@@ -434,8 +440,8 @@ class Plane(_Proxy):
     normal: np.ndarray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "centre", _vector("plane centre", self.centre))
-        object.__setattr__(self, "normal", _unit("plane normal", self.normal))
+        object.__setattr__(self, "centre", as_vector("plane centre", self.centre))
+        object.__setattr__(self, "normal", as_unit("plane normal", self.normal))
 
     def closest_point_normals(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Orthogonal projections onto the plane and the constant normal, ``(n, 3)`` float64."""
@@ -466,11 +472,11 @@ class Box(_Proxy):
     radius: float = 0.0
 
     def __post_init__(self) -> None:
-        half = _vector("box half_extents", self.half_extents)
+        half = as_vector("box half_extents", self.half_extents)
         radius = float(self.radius)
         require(bool((half > 0.0).all()), f"box half_extents must be positive, got {half.tolist()}")
         require(0.0 <= radius <= half.min(), f"box radius must lie in [0, min(half_extents)], got {self.radius}")
-        object.__setattr__(self, "centre", _vector("box centre", self.centre))
+        object.__setattr__(self, "centre", as_vector("box centre", self.centre))
         object.__setattr__(self, "half_extents", half)
         object.__setattr__(self, "rotation", _rotation(self.rotation))
         object.__setattr__(self, "radius", radius)
@@ -540,7 +546,7 @@ def _principal_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
 def _solve(design: np.ndarray, rhs: np.ndarray, shape: str) -> np.ndarray:
     """Least-squares solution of ``design @ x = rhs``; refuses rank-deficient systems (degenerate point sets)."""
     solution, _, rank, _ = np.linalg.lstsq(design, rhs, rcond=None)
-    require(rank == design.shape[1], f"the points are too degenerate to fit a {shape}")
+    require(rank == design.shape[1], f"the points are too degenerate for a {shape} fit")
     return solution
 
 
@@ -591,7 +597,7 @@ def _fit_axis_circle(points: np.ndarray, shape: str) -> tuple[np.ndarray, np.nda
                       np.square(across / scale).sum(axis=1), shape)
     circle, k = solution[:2], solution[2]
     radius = scale * math.sqrt(max(k + circle @ circle, 0.0))
-    require(radius > 0.0, f"the points are too degenerate to fit a {shape}")
+    require(radius > 0.0, f"the points are too degenerate for a {shape} fit")
     low, high = float(local[:, 0].min()), float(local[:, 0].max())
     centre = mean + rotation @ np.array([0.5 * (low + high), scale * circle[0], scale * circle[1]])
     return centre, axis, 0.5 * (high - low), radius

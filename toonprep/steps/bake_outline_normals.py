@@ -12,8 +12,8 @@ lighting NORMAL is left as it is. Computation (:mod:`toonprep.geometry.weld`, :m
   corners of one triangle). The exact weld joins every copy of a position, also the corners of a triangle that
   already has two identical corners (it has zero area and contributes nothing either way).
 * A vertex left without a direction (only degenerate triangles; front and back of a welded double-sided sheet
-  cancelling) keeps its own NORMAL, else the normal of a face it belongs to. A primitive without NORMAL is lit flat
-  (glTF): its face normals stand in for the lighting normal and the report says so.
+  cancelling) keeps its own NORMAL, else the normal of a face it belongs to. A primitive without NORMAL gets one
+  first (see :func:`missing_normals`), written to the file, and the report says so.
 * Morph targets: for each target that moves positions, the outline normals of the morphed shape (same welding) are
   encoded like the base, and their difference from the stored base is written as that target's delta of the channel,
   so at weight 1 the channel decodes exactly to the morphed shape's encoding (octahedral codes blend linearly, so
