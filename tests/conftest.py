@@ -30,3 +30,6 @@ def corpus_params():
     if not CORPUS:
         return [pytest.param(None, marks=pytest.mark.skip(reason=f"real model corpus not found at {MODELS}"))]
     return [pytest.param(p, id=str(p.relative_to(MODELS))) for p in CORPUS]
+
+
+from conftest_preview import pytest_addoption  # noqa: E402,F401  (pytest --update-references)

@@ -269,8 +269,10 @@ def test_texel_centres():
 @pytest.mark.parametrize("floor", [0.12, 0.0, 0.3])
 def test_bands_reproduce_the_banded_shader_at_every_texel(width, bands, floor):
     texels = bake_ramp(RampSpec(BandRamp(bands, floor), "lambert"), width)[0]
-    # ceil((i + 0.5)/W · N) in integers: ceil((2i + 1)·N / 2W).
+    # ceil((i + 0.5)/W · N) in integers: ceil((2i + 1)·N / 2W); texel 0 is read by every unlit pixel (I = 0),
+    # where the banded shader gives ceil(0) = 0, i.e. the floor.
     expected = np.array([max(-(-(2 * i + 1) * bands // (2 * width)) / bands, floor) for i in range(width)])
+    expected[0] = floor
     assert np.array_equal(texels, np.repeat(expected[:, None], 3, axis=1))
     codes16 = decode_png(ramp_png(texels[None], linear=True))[0, :, 0]
     assert np.array_equal(codes16, np.floor(expected * 65535 + 0.5))
@@ -409,7 +411,8 @@ def test_atlas_rows_and_listing_agree(tmp_path):
     assert by_name["banded"]["indexing"] == "lambert"
     banded = np.array(Image.open(io.BytesIO(ramp_png(pixels, linear=True))))  # Pillow: high bytes only
     assert banded.shape == codes.shape
-    assert codes[by_name["banded"]["row"], 0, 0] == round(srgb_encode(1 / 3) * 255)
+    assert codes[by_name["banded"]["row"], 1, 0] == round(srgb_encode(1 / 3) * 255)
+    assert codes[by_name["banded"]["row"], 0, 0] == round(srgb_encode(0.2) * 255)  # texel 0: the floor
 
 
 @pytest.mark.parametrize(

@@ -74,6 +74,7 @@ def test_bands_3_linear_reproduces_the_banded_shader(tmp_path):
     assert run_cli("--bands", "3", "--floor", "0.12", "--linear", "--width", "256", "-o", str(out)) == 0
     codes = decode_png(out.read_bytes())[0, :, 0]
     expected = [max(-(-(2 * i + 1) * 3 // 512) / 3, 0.12) for i in range(256)]
+    expected[0] = 0.12  # texel 0: what every unlit pixel (N·L <= 0) reads; the banded shader gives the floor
     assert codes.tolist() == [int(np.floor(v * 65535 + 0.5)) for v in expected]
     assert Image.open(out).info["gamma"] == pytest.approx(1.0)
 

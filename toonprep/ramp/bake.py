@@ -260,7 +260,14 @@ class RampSpec:
 
 
 def bake_ramp(spec: RampSpec, width: int, height: int = 1) -> np.ndarray:
-    """Bake ``spec`` at the texel centres: linear sRGB float64 (height, width, 3), every row the same."""
+    """Bake ``spec`` at the texel centres: linear sRGB float64 (height, width, 3), every row the same.
+
+    One exception: a Lambert-indexed band ramp holds the value at u = 0 in texel 0, because every unlit pixel
+    (``N·L <= 0``, so ``I = 0``) reads texel 0 and the banded shader gives the floor there, not the first band.
+    """
     require(1 <= height <= MAX_SIZE, f"ramp height must be 1..{MAX_SIZE} texels, got {height}")
-    row = spec.sample(texel_centres(width))
+    u = texel_centres(width)
+    if isinstance(spec.source, BandRamp) and spec.indexing == "lambert":
+        u[0] = 0.0
+    row = spec.sample(u)
     return np.ascontiguousarray(np.broadcast_to(row, (height, width, 3)))
