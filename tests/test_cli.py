@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -72,14 +73,24 @@ def test_unknown_option_is_one_line_exit_2(capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-def test_demo_writes_a_valid_model(tmp_path, capsys):
+def test_demo_builds_bakes_and_renders(tmp_path, capsys):
     import validator
+
+    from toonprep.gltf import load
 
     assert main(["demo", "-o", str(tmp_path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    model = Path(summary["model"])
-    assert model.is_file()
-    assert validator.problems(validator.validate(model)) == {}
+    model, baked = Path(summary["model"]), Path(summary["baked"])
+    reports = validator.validate_many([model, baked])
+    assert validator.problems(reports[model]) == {} and validator.problems(reports[baked]) == {}
+    steps = [s["name"] for s in load(baked).recorded_steps()]
+    assert steps == ["bake-outline-normals", "build-adjacency"]
+    head = next(p for p in load(baked).primitives() if p.mesh["name"] == "Head")
+    assert head.json["extras"]["toonprep"]["adjacency"]  # the seam is welded: no border edges on the sphere
+    assert summary["steps"][1]["report"]["primitives"][1]["border_edges"] == 0
+    if os.environ.get("TOONPREP_REQUIRE_GL") == "1" or summary["pictures"]:
+        assert set(summary["pictures"]) == {"before_after", "turntable"}
+        assert all(Path(p).stat().st_size > 1000 for p in summary["pictures"].values())
 
 
 def test_python_dash_m_runs():

@@ -45,9 +45,10 @@ def _uv_sphere(radius: float, rings: int = 24, segments: int = 32) -> tuple[np.n
     """UV sphere with a seam column (segments + 1 vertices per ring): positions, normals, uvs, triangles."""
     theta = np.linspace(0, np.pi, rings + 1)[:, None]
     phi = np.linspace(0, 2 * np.pi, segments + 1)[None, :]
-    normals = np.stack(
-        [np.sin(theta) * np.sin(phi), np.cos(theta) * np.ones_like(phi), np.sin(theta) * np.cos(phi)], axis=-1
-    ).reshape(-1, 3)
+    grid = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta) * np.ones_like(phi), np.sin(theta) * np.cos(phi)], -1)
+    grid[:, -1] = grid[:, 0]  # the seam column repeats the first one exactly (sin 2π is not 0 in floating point)
+    grid[0], grid[-1] = (0.0, 1.0, 0.0), (0.0, -1.0, 0.0)  # exact poles (sin π is not 0 either)
+    normals = grid.reshape(-1, 3)
     uvs = np.stack(np.broadcast_arrays(phi / (2 * np.pi), theta / np.pi), axis=-1).reshape(-1, 2)
     r, s = np.meshgrid(np.arange(rings), np.arange(segments), indexing="ij")
     a = r * (segments + 1) + s
@@ -78,6 +79,10 @@ def _cylinder(radius: float, height: float, segments: int = 20) -> tuple[np.ndar
         ]
     )
     return positions, triangles
+
+
+#: The demo's main job, as a pipeline file would say it (see toonprep.pipeline).
+DEMO_PIPELINE = {"step": [{"name": "bake-outline-normals"}, {"name": "build-adjacency"}]}
 
 
 def demo_document() -> Document:

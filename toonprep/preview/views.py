@@ -1,0 +1,68 @@
+"""Rendering whole documents: one camera framing several models side by side, optionally a turntable.
+
+What ``toonprep preview`` and ``toonprep demo`` draw with.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..gltf import Document
+from .camera import orbit_camera, union_sphere
+from .images import side_by_side
+from .renderer import RenderOptions, get_renderer
+from .scene import draw_items, parse_outline_source, parse_pose
+
+
+def render_views(
+    documents: list[Document],
+    options: RenderOptions,
+    azimuth: float = 30.0,
+    elevation: float = 20.0,
+    distance: float | None = None,
+    fov: float = 35.0,
+    frames: int = 0,
+    outline_source: str = "auto",
+    embedded_ramps: bool = False,
+    pose: str | None = None,
+) -> dict[str, Any]:
+    """Render ``documents`` side by side with one camera framing them all.
+
+    Returns ``{"image": (H, W', 4) uint8, "frames": [images] (``frames`` turntable steps of 360/frames degrees
+    from ``azimuth``, empty for 0), "rows": [per-document primitive rows], "notes": [...], "camera": {...},
+    "renderer": name}``. Also what ``toonprep demo`` uses for its before/after pictures.
+    """
+    source = parse_outline_source(outline_source)
+    sampled_pose = parse_pose(pose) if pose else None
+    renderer = get_renderer()
+    scenes, rows, notes = [], [], []
+    try:
+        for doc in documents:
+            items = draw_items(doc, source, embedded_ramps, sampled_pose)
+            scenes.append(renderer.upload(items.items))
+            rows.append(items.rows)
+            notes += items.notes
+        center, radius = union_sphere((s.center, s.radius) for s in scenes)
+        width, height = options.size
+        aspect = width / height
+
+        def picture(az: float) -> np.ndarray:
+            camera = orbit_camera(center, radius, az, elevation, distance, aspect, fov)
+            return side_by_side([renderer.render(scene, camera, options) for scene in scenes], gap=0)
+
+        camera = orbit_camera(center, radius, azimuth, elevation, distance, aspect, fov)
+        result = {
+            "image": picture(azimuth),
+            "frames": [picture(azimuth + 360.0 * k / frames) for k in range(frames)],
+            "rows": rows,
+            "notes": notes,
+            "camera": {"azimuth": azimuth, "elevation": elevation, "fov": fov,
+                       "distance": float(np.linalg.norm(np.subtract(camera.eye, center)))},
+            "renderer": renderer.renderer_name,
+        }
+    finally:
+        for scene in scenes:
+            scene.release()
+    return result
