@@ -383,3 +383,19 @@ def test_bad_items_are_refused(renderer):
         renderer.upload([DrawItem(np.full_like(positions, np.nan), triangles, normals)])
     with pytest.raises(ToonprepError, match="unknown outline mode"):
         render(renderer, [DrawItem(positions, triangles, normals)], outlines=("sketch",))
+
+
+def test_renderer_survives_vtk_closing_its_offscreen_window():
+    """pyvista/VTK terminates the process's EGL display when its window closes; the shared renderer recovers."""
+    import pyvista
+
+    positions, triangles, normals, _ = split_cube()
+    item = DrawItem(positions=positions, triangles=triangles, normals=normals)
+    before = render(get_renderer(), [item])
+    plotter = pyvista.Plotter(off_screen=True)
+    plotter.add_mesh(pyvista.Sphere())
+    plotter.screenshot()
+    plotter.close()
+    after = render(get_renderer(), [item])
+    assert get_renderer().alive()
+    assert np.array_equal(before, after) and not is_color(before, GREEN).all()

@@ -1163,10 +1163,11 @@ class PaintViewer:
             self._style.OnLeftButtonDown()
 
     def _on_move(self, *_: Any) -> None:
-        if self._painting:
-            self.drag(*self.plotter.iren.interactor.GetEventPosition())
-        else:
+        position = self.plotter.iren.interactor.GetEventPosition()
+        if not self._painting:
             self._style.OnMouseMove()
+        if self._painting or self._style.GetState() == 0:  # not turning the camera: the brush follows the pointer
+            self.drag(*position)
 
     def _on_release(self, *_: Any) -> None:
         if self._painting:

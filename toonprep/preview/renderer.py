@@ -22,11 +22,10 @@ in [0, 1] like a colour picker's; ``DrawItem.base_color_factor`` and vertex colo
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -213,11 +212,14 @@ class GpuScene:
     center: np.ndarray
     radius: float
     _resources: list = field(default_factory=list)
+    _ctx: Any = None
 
     def release(self) -> None:
         """Free the GPU buffers and textures (the scene cannot be drawn afterwards)."""
-        for resource in self._resources:
-            resource.release()
+        if self._resources:
+            with self._ctx:
+                for resource in self._resources:
+                    resource.release()
         self._resources.clear()
         self.items.clear()
 
@@ -327,6 +329,15 @@ class Renderer:
         self._targets: _Targets | None = None
         self._ramp: tuple[Ramp, moderngl.Texture] | None = None
 
+    def alive(self) -> bool:
+        """Whether the context still works (can make a buffer)."""
+        try:
+            with self.ctx:
+                self.ctx.buffer(reserve=4).release()
+        except Exception:  # moderngl.Error, or glcontext's plain Exception
+            return False
+        return True
+
     @property
     def renderer_name(self) -> str:
         """GL_RENDERER of the context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)")."""
@@ -351,7 +362,11 @@ class Renderer:
         Raises :class:`ToonprepError` (naming the item) for wrong shapes, NaN values, out-of-range indices or a
         tangent-space outline without tangents, and when nothing drawable remains.
         """
-        scene = GpuScene(items=[], center=np.zeros(3), radius=0.0)
+        with self.ctx:  # current again even if another library (VTK) made its own context current meanwhile
+            return self._upload(items)
+
+    def _upload(self, items: Sequence[DrawItem]) -> GpuScene:
+        scene = GpuScene(items=[], center=np.zeros(3), radius=0.0, _ctx=self.ctx)
         textures: dict[int, moderngl.Texture] = {}
         world_points = []
         for index, item in enumerate(items):
@@ -491,6 +506,10 @@ class Renderer:
 
     def render(self, scene: GpuScene, camera: Camera, options: RenderOptions | None = None) -> np.ndarray:
         """Draw ``scene`` seen by ``camera``: an (H, W, 4) uint8 sRGB image, top row first, alpha = coverage."""
+        with self.ctx:
+            return self._render(scene, camera, options)
+
+    def _render(self, scene: GpuScene, camera: Camera, options: RenderOptions | None) -> np.ndarray:
         options = options or RenderOptions()
         width, height = _check_options(options, self.ctx.max_samples)
         mgl, ctx = self._mgl, self.ctx
@@ -707,10 +726,18 @@ def _check_options(options: RenderOptions, max_samples: int) -> tuple[int, int]:
     return width, height
 
 
-@functools.cache
+_shared: list[Renderer] = []
+
+
 def get_renderer() -> Renderer:
-    """The process-wide :class:`Renderer` (one context, programs compiled once)."""
-    return Renderer()
+    """The process-wide :class:`Renderer` (one context, programs compiled once).
+
+    Made anew when its context stopped working: VTK (pyvista) terminates the process's EGL display when one of its
+    offscreen windows closes, which invalidates every other EGL context.
+    """
+    if not _shared or not _shared[0].alive():
+        _shared[:] = [Renderer()]
+    return _shared[0]
 
 
 def render(items: Sequence[DrawItem], camera: Camera, options: RenderOptions | None = None) -> np.ndarray:
