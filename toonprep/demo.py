@@ -1,8 +1,8 @@
 """The built-in example: a small hard-edged toon robot that needs every toonprep step, made without any file.
 
 Parts (one mesh each, so scope/material behaviour shows): a bevel-less box body (24 vertices, split normals, the
-classic inverted-hull tear), a smooth UV-sphere head with a UV seam, and a flat-shaded cylinder hat. Units: metres,
-Y up, about 1.6 m tall.
+classic inverted-hull tear), a smooth UV-sphere head with a UV seam, and a flat-shaded cylinder hat; every part has
+TEXCOORD_0, so tangent-space bakes work. Units: metres, Y up, about 1.6 m tall.
 """
 
 from __future__ import annotations
@@ -13,19 +13,22 @@ from .gltf import Document
 from .gltf.build import add_material, add_mesh, new_document
 
 
-def _flat(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split every triangle into its own three vertices with the face normal (hard edges everywhere)."""
+def _flat(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Split every triangle into its own three vertices with the face normal (hard edges everywhere); UVs are the
+    planar projection on X/Z scaled to [0, 1]."""
     corners = positions[triangles.reshape(-1)]
     a, b, c = corners[0::3], corners[1::3], corners[2::3]
     normals = np.cross(b - a, c - a)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    return corners, np.repeat(normals, 3, axis=0), np.arange(len(corners)).reshape(-1, 3)
+    planar = corners[:, [0, 2]]
+    uvs = (planar - planar.min(axis=0)) / np.ptp(planar, axis=0).max()
+    return corners, np.repeat(normals, 3, axis=0), uvs, np.arange(len(corners)).reshape(-1, 3)
 
 
-def _box(size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Box with 4 vertices per face (24), flat normals, centred at 0."""
+def _box(size: tuple[float, float, float]) -> tuple[np.ndarray, ...]:
+    """Box with 4 vertices per face (24), flat normals, each face UV-mapped to the unit square, centred at 0."""
     half = np.asarray(size) / 2
-    positions, normals, triangles = [], [], []
+    positions, normals, uvs, triangles = [], [], [], []
     for axis in range(3):
         for sign in (-1.0, 1.0):
             n = np.zeros(3)
@@ -37,8 +40,9 @@ def _box(size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.n
             for du, dv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
                 positions.append((n + u * du + v * dv) * half)
                 normals.append(n)
+                uvs.append(((du + 1) / 2, (1 - dv) / 2))
             triangles += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return np.array(positions), np.array(normals), np.array(triangles)
+    return np.array(positions), np.array(normals), np.array(uvs), np.array(triangles)
 
 
 def _uv_sphere(radius: float, rings: int = 24, segments: int = 32) -> tuple[np.ndarray, ...]:
@@ -88,11 +92,11 @@ DEMO_PIPELINE = {"step": [{"name": "bake-outline-normals"}, {"name": "build-adja
 def demo_document() -> Document:
     """The toon robot as a new document (see module docstring)."""
     doc = new_document("demo robot")
-    body_p, body_n, body_t = _box((0.6, 0.8, 0.4))
+    body_p, body_n, body_uv, body_t = _box((0.6, 0.8, 0.4))
     add_mesh(
         doc,
         "Body",
-        {"POSITION": body_p, "NORMAL": body_n},
+        {"POSITION": body_p, "NORMAL": body_n, "TEXCOORD_0": body_uv},
         body_t,
         material=add_material(doc, "Coat", (0.85, 0.32, 0.25, 1.0)),
         translation=(0, 0.6, 0),
@@ -106,11 +110,11 @@ def demo_document() -> Document:
         material=add_material(doc, "Skin", (0.96, 0.80, 0.66, 1.0)),
         translation=(0, 1.25, 0),
     )
-    hat_p, hat_n, hat_t = _flat(*_cylinder(0.2, 0.18))
+    hat_p, hat_n, hat_uv, hat_t = _flat(*_cylinder(0.2, 0.18))
     add_mesh(
         doc,
         "Hat",
-        {"POSITION": hat_p, "NORMAL": hat_n},
+        {"POSITION": hat_p, "NORMAL": hat_n, "TEXCOORD_0": hat_uv},
         hat_t,
         material=add_material(doc, "Hat", (0.2, 0.22, 0.35, 1.0)),
         translation=(0, 1.45, 0),
