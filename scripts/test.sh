@@ -6,9 +6,12 @@ cd "$(dirname "$0")/.."
 
 # System libraries: EGL/Mesa for offscreen rendering, libusb for open3d's import, Node for the Khronos validator.
 need=()
-for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0 nodejs npm; do
+for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
+# Node may come from Debian (nodejs + npm) or from NodeSource (nodejs, npm included): ask only for what is missing.
+command -v node >/dev/null || need+=(nodejs)
+command -v npm >/dev/null || need+=(npm)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     export DEBIAN_FRONTEND=noninteractive
