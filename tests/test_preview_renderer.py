@@ -14,6 +14,7 @@ import pytest
 from scipy import ndimage
 
 from toonprep.errors import ToonprepError
+from toonprep.geometry.shapes import split_box
 from toonprep.preview.camera import orbit_camera
 from toonprep.preview.renderer import DrawItem, Ramp, Renderer, RenderOptions, get_renderer
 
@@ -64,23 +65,12 @@ def render(renderer, items, azimuth=30.0, elevation=25.0, **changes) -> np.ndarr
 
 def split_cube():
     """Unit cube, 24 vertices (4 per face, face normals), per-face tangent frames with random handedness."""
-    rng = np.random.default_rng(5)
-    positions, normals, tangents, triangles = [], [], [], []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            n = np.zeros(3)
-            n[axis] = sign
-            u = np.zeros(3)
-            u[(axis + 1) % 3] = 1.0
-            v = np.cross(n, u)
-            c = 0.5 * n
-            base = len(positions)
-            positions += [c - u / 2 - v / 2, c + u / 2 - v / 2, c + u / 2 + v / 2, c - u / 2 + v / 2]
-            normals += [n] * 4
-            tangents += [np.append(u, rng.choice([-1.0, 1.0]))] * 4
-            triangles += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return (np.array(positions, np.float32), np.array(triangles, np.uint32), np.array(normals, np.float32),
-            np.array(tangents, np.float32))
+    positions, normals, _, triangles = split_box()
+    axes = np.repeat(np.roll(np.eye(3), 1, axis=1).repeat(2, axis=0), 4, axis=0)  # face k's u axis: (k//2 + 1) % 3
+    handedness = np.repeat(np.random.default_rng(5).choice([-1.0, 1.0], size=6), 4)
+    tangents = np.column_stack([axes, handedness])
+    return (positions.astype(np.float32), triangles.astype(np.uint32), normals.astype(np.float32),
+            tangents.astype(np.float32))
 
 
 def corner_diagonals(positions: np.ndarray) -> np.ndarray:
