@@ -96,3 +96,35 @@ def test_demo_builds_bakes_and_renders(tmp_path, capsys):
 def test_python_dash_m_runs():
     result = subprocess.run([sys.executable, "-m", "toonprep", "--version"], capture_output=True, text=True)
     assert result.returncode == 0 and result.stdout.startswith("toonprep ")
+
+
+def test_progress_is_silent_when_stdout_is_not_a_terminal(capsys):
+    from toonprep_cli.common import UI
+
+    assert list(UI().progress(iter(range(5)), total=5, description="x")) == [0, 1, 2, 3, 4]
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
+
+
+def test_progress_bar_shows_on_a_terminal(tmp_path):
+    """Under a pseudo-terminal `toonprep run` draws a rich progress bar (it is transient: erased at the end)."""
+    import pty
+
+    from toonprep.demo import demo_document
+
+    demo_document().save(tmp_path / "a.glb")
+    (tmp_path / "p.toml").write_text('[[step]]\nname = "build-adjacency"\n')
+    command = [sys.executable, "-m", "toonprep", "run", str(tmp_path / "p.toml"), str(tmp_path / "a.glb"),
+               "-o", str(tmp_path / "out")]
+    chunks = []
+
+    def read(fd):
+        data = os.read(fd, 4096)
+        chunks.append(data)
+        return data
+
+    status = pty.spawn(command, read)
+    text = b"".join(chunks).decode("utf-8", "replace")
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert "files" in text and "\x1b[" in text  # the bar's description and terminal control codes
+    assert (tmp_path / "out" / "a.glb").is_file()

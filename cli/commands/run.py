@@ -24,10 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.errors import ToonprepError
-    from toonprep.pipeline import load_pipeline, run_pipeline
+    from toonprep.pipeline import iter_results, load_pipeline, plan_outputs
 
     pipeline = load_pipeline(args.pipeline)
-    results = run_pipeline(pipeline, args.inputs, args.output, jobs=args.jobs)
+    plan = plan_outputs(pipeline, args.inputs, args.output)
+    results = list(ui.progress(iter_results(pipeline, plan, args.jobs), total=len(plan), description="files"))
     failed = [r for r in results if "error" in r]
     for result in results:
         if "error" in result:

@@ -86,7 +86,21 @@ class Document:
         from .compression import decode_compression
 
         decode_compression(doc)
+        doc._note_untriangulated()
         return doc
+
+    def _note_untriangulated(self) -> None:
+        """Points and lines primitives (except toonprep's own edge lines) are passed over by the steps: say so."""
+        found = [
+            f"mesh {m} primitive {p}"
+            for m, mesh in enumerate(self.json.get("meshes", []))
+            if not (isinstance(mesh.get("extras"), dict) and OWNED in mesh["extras"])
+            for p, prim in enumerate(mesh["primitives"])
+            if prim.get("mode", 4) not in (4, 5, 6)
+        ]
+        if found:
+            listed = ", ".join(found[:3]) + (f" and {len(found) - 3} more" if len(found) > 3 else "")
+            self.notes.append(f"{len(found)} points/lines primitive(s) ({listed}): the geometry steps pass over them")
 
     def _check_structure(self) -> None:
         from .checks import check_structure

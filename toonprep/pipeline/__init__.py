@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,23 +120,33 @@ def process_file(source: Path, target: Path, pipeline: Pipeline) -> dict[str, An
         return {"input": str(source), "error": str(err)}
 
 
-def run_pipeline(pipeline: Pipeline, inputs: list[Path], out_dir: Path, jobs: int = 1) -> list[dict[str, Any]]:
-    """Run ``pipeline`` over ``inputs`` (files and folders), writing under ``out_dir``; one result dict per file.
-
-    ``jobs > 1`` uses that many worker processes (each file is independent).
-    """
+def plan_outputs(pipeline: Pipeline, inputs: list[Path], out_dir: Path) -> list[tuple[Path, Path]]:
+    """(source, target) for every input file found; two inputs that would write one output are an error."""
     files = collect_inputs(inputs, pipeline.include)
     if not files:
         raise ToonprepError("no input files found")
     targets = [out_dir / relative.with_suffix(pipeline.suffix) for _, relative in files]
     if len(set(targets)) != len(targets):
         raise ToonprepError("two inputs would write the same output (e.g. a.glb and a.gltf in one folder)")
-    jobs = max(1, min(jobs, len(files), os.cpu_count() or 1))
+    return [(source, target) for (source, _), target in zip(files, targets, strict=True)]
+
+
+def iter_results(pipeline: Pipeline, plan: list[tuple[Path, Path]], jobs: int = 1) -> Iterator[dict[str, Any]]:
+    """Process every (source, target) of ``plan``, yielding one result dict per file in plan order.
+
+    ``jobs > 1`` uses that many worker processes (each file is independent).
+    """
+    jobs = max(1, min(jobs, len(plan), os.cpu_count() or 1))
     if jobs == 1:
-        return [process_file(source, target, pipeline) for (source, _), target in zip(files, targets, strict=True)]
+        for source, target in plan:
+            yield process_file(source, target, pipeline)
+        return
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [
-            pool.submit(process_file, source, target, pipeline)
-            for (source, _), target in zip(files, targets, strict=True)
-        ]
-        return [f.result() for f in futures]
+        futures = [pool.submit(process_file, source, target, pipeline) for source, target in plan]
+        for future in futures:
+            yield future.result()
+
+
+def run_pipeline(pipeline: Pipeline, inputs: list[Path], out_dir: Path, jobs: int = 1) -> list[dict[str, Any]]:
+    """Run ``pipeline`` over ``inputs`` (files and folders), writing under ``out_dir``; one result dict per file."""
+    return list(iter_results(pipeline, plan_outputs(pipeline, inputs, out_dir), jobs))
