@@ -11,6 +11,7 @@ import pytest
 from conftest import CORPUS, MODELS
 
 from toonprep.errors import ToonprepError
+from toonprep.geometry.shapes import split_box
 from toonprep.gltf import load
 from toonprep.gltf.build import add_mesh, new_document
 from toonprep.steps.bake_outline_normals import Options, apply
@@ -19,22 +20,8 @@ from toonprep_cli.main import main
 
 def cube_faces() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cube [-1, 1]^3: 6 faces x 4 vertices (positions, face normals) and 2 counter-clockwise triangles per face."""
-    positions, normals, triangles = [], [], []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            u, v = (axis + 1) % 3, (axis + 2) % 3
-            quad = []
-            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-                p = np.zeros(3)
-                p[axis], p[u], p[v] = sign, a, b
-                quad.append(p)
-            if sign < 0:
-                quad = quad[::-1]
-            base = len(positions)
-            positions += quad
-            normals += [np.eye(3)[axis] * sign] * 4
-            triangles += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return np.array(positions, np.float32), np.array(normals, np.float32), np.array(triangles)
+    positions, normals, _, triangles = split_box((2.0, 2.0, 2.0))
+    return positions.astype(np.float32), normals.astype(np.float32), triangles
 
 
 def uvs_for(positions: np.ndarray) -> np.ndarray:

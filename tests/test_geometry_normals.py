@@ -9,6 +9,7 @@ import pytest
 
 from toonprep.errors import ToonprepError
 from toonprep.geometry.normals import face_normals, outline_normals, vertex_normals
+from toonprep.geometry.shapes import split_box
 from toonprep.geometry.weld import weld_positions
 
 MODELS = Path("/work/shared/models")
@@ -20,21 +21,8 @@ MODEL_FILES = [
 
 def split_cube() -> tuple[np.ndarray, np.ndarray]:
     """Unit cube [-1, 1]^3 with 4 vertices per face (24, hard edges) and 12 counter-clockwise triangles."""
-    positions, triangles = [], []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            u, v = (axis + 1) % 3, (axis + 2) % 3
-            quad = []
-            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-                p = np.zeros(3)
-                p[axis], p[u], p[v] = sign, a, b
-                quad.append(p)
-            if sign < 0:
-                quad = quad[::-1]
-            base = len(positions)
-            positions.extend(quad)
-            triangles += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return np.array(positions, dtype=np.float32), np.array(triangles, dtype=np.uint32)
+    positions, _, _, triangles = split_box((2.0, 2.0, 2.0))
+    return positions, triangles
 
 
 def test_split_cube_outline_normals_are_corner_diagonals():
