@@ -18,31 +18,12 @@ DEMO_PIPELINE = {"step": [{"name": "bake-outline-normals"}, {"name": "build-adja
 def demo_document() -> Document:
     """The toon robot as a new document (see module docstring)."""
     doc = new_document("demo robot")
-    body_p, body_n, body_uv, body_t = split_box((0.6, 0.8, 0.4))
-    add_mesh(
-        doc,
-        "Body",
-        {"POSITION": body_p, "NORMAL": body_n, "TEXCOORD_0": body_uv},
-        body_t,
-        material=add_material(doc, "Coat", (0.85, 0.32, 0.25, 1.0)),
-        translation=(0, 0.6, 0),
-    )
-    head_p, head_n, head_uv, head_t = uv_sphere(0.28)
-    add_mesh(
-        doc,
-        "Head",
-        {"POSITION": head_p, "NORMAL": head_n, "TEXCOORD_0": head_uv},
-        head_t,
-        material=add_material(doc, "Skin", (0.96, 0.80, 0.66, 1.0)),
-        translation=(0, 1.25, 0),
-    )
-    hat_p, hat_n, hat_uv, hat_t = split_flat(*closed_cylinder(0.2, 0.18))
-    add_mesh(
-        doc,
-        "Hat",
-        {"POSITION": hat_p, "NORMAL": hat_n, "TEXCOORD_0": hat_uv},
-        hat_t,
-        material=add_material(doc, "Hat", (0.2, 0.22, 0.35, 1.0)),
-        translation=(0, 1.45, 0),
-    )
+    parts = [  # mesh, material, base colour, (positions, normals, uvs, triangles), node translation
+        ("Body", "Coat", (0.85, 0.32, 0.25, 1.0), split_box((0.6, 0.8, 0.4)), (0, 0.6, 0)),
+        ("Head", "Skin", (0.96, 0.80, 0.66, 1.0), uv_sphere(0.28), (0, 1.25, 0)),
+        ("Hat", "Hat", (0.2, 0.22, 0.35, 1.0), split_flat(*closed_cylinder(0.2, 0.18)), (0, 1.45, 0)),
+    ]
+    for name, material, color, (positions, normals, uvs, triangles), translation in parts:
+        attributes = {"POSITION": positions, "NORMAL": normals, "TEXCOORD_0": uvs}
+        add_mesh(doc, name, attributes, triangles, material=add_material(doc, material, color), translation=translation)
     return doc
