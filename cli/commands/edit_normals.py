@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .transfer_normals import add_selection_arguments, report_rows, selection_options
+from ..selection import add_selection_arguments, report_rows, selection_options
 
 NAME = "edit-normals"
 SUMMARY = "edit the lighting normals of a selection: radial, directional, align AXIS, flatten AXIS, smooth N, reset"

@@ -29,7 +29,7 @@ from toonprep.errors import require
 from toonprep.geometry import normal_edits
 from toonprep.geometry.normals import WEIGHTINGS
 from toonprep.gltf import Document
-from toonprep.steps.transfer_normals import Selection, Target, finish, prepare, summary
+from toonprep.steps.selection import Selection, Target, finish, prepare, summary
 
 NAME = "edit-normals"
 OPERATIONS = ("radial", "directional", "align", "flatten", "smooth", "reset")
