@@ -125,3 +125,25 @@ def test_run_twice_gives_same_file(tmp_path):
         d.save(target)
     assert first.read_bytes() == second.read_bytes()
     shutil.copy(second, tmp_path / "third.glb")
+
+
+def test_remove_nodes_and_meshes_renumbers_references():
+    from toonprep.demo import demo_document
+    from toonprep.errors import ToonprepError
+
+    doc = demo_document()  # meshes/nodes 0 Body, 1 Head, 2 Hat; scene 0 = [0, 1, 2]
+    doc.json["nodes"][0]["children"] = [2]
+    doc.json["scenes"][0]["nodes"] = [0, 1]
+    doc.json["skins"] = [{"joints": [1]}]
+    doc.json["animations"] = [{"channels": [{"sampler": 0, "target": {"node": 2, "path": "scale"}}], "samplers": []}]
+    with pytest.raises(ToonprepError, match="a skin uses a node that the test added"):
+        doc.remove_nodes_and_meshes({1}, {1}, "the test")
+    assert len(doc.json["meshes"]) == 3 and len(doc.json["nodes"]) == 3  # refused before any change
+    del doc.json["skins"]
+    with pytest.raises(ToonprepError, match="a node draws a mesh"):
+        doc.remove_nodes_and_meshes(set(), {1}, "the test")
+    doc.remove_nodes_and_meshes({1}, {1}, "the test")
+    assert [m["name"] for m in doc.json["meshes"]] == ["Body", "Hat"]
+    assert [n["mesh"] for n in doc.json["nodes"]] == [0, 1]
+    assert doc.json["nodes"][0]["children"] == [1] and doc.json["scenes"][0]["nodes"] == [0]
+    assert doc.json["animations"][0]["channels"][0]["target"]["node"] == 1

@@ -411,6 +411,50 @@ class Document:
             holder[key] = mapping[value]
         self._owned = {mapping[i]: data for i, data in self._owned.items() if i not in dead}
 
+    def remove_nodes_and_meshes(self, dead_nodes: set[int], dead_meshes: set[int], added_by: str) -> None:
+        """Delete nodes ``dead_nodes`` and meshes ``dead_meshes`` and renumber every reference to nodes and meshes.
+
+        Something that still depends on a deleted item (a surviving node drawing a dead mesh, a skin joint or an
+        animation channel naming a dead node) is a :class:`ToonprepError` naming ``added_by``, before any change.
+        """
+        if not dead_nodes and not dead_meshes:
+            return
+        gltf = self.json
+        live_nodes = [n for i, n in enumerate(gltf.get("nodes", [])) if i not in dead_nodes]
+        for skin in gltf.get("skins", []):
+            if dead_nodes & set(skin.get("joints", [])) or skin.get("skeleton") in dead_nodes:
+                raise ToonprepError(f"a skin uses a node that {added_by} added; remove it first")
+        for animation in gltf.get("animations", []):
+            if any(c.get("target", {}).get("node") in dead_nodes for c in animation.get("channels", [])):
+                raise ToonprepError(f"an animation targets a node that {added_by} added; remove it first")
+        if any(node.get("mesh") in dead_meshes for node in live_nodes):
+            raise ToonprepError(f"a node draws a mesh that {added_by} added; remove it first")
+        node_map = index_compaction(len(gltf.get("nodes", [])), dead_nodes)
+        mesh_map = index_compaction(len(gltf.get("meshes", [])), dead_meshes)
+        gltf["meshes"] = [m for i, m in enumerate(gltf.get("meshes", [])) if i not in dead_meshes]
+        gltf["nodes"] = live_nodes
+        for node in live_nodes:
+            if "mesh" in node:
+                node["mesh"] = mesh_map[node["mesh"]]
+            if "children" in node:
+                node["children"] = [node_map[c] for c in node["children"] if c not in dead_nodes]
+                if not node["children"]:
+                    del node["children"]
+        for scene in gltf.get("scenes", []):
+            if "nodes" in scene:
+                scene["nodes"] = [node_map[n] for n in scene["nodes"] if n not in dead_nodes]
+        for skin in gltf.get("skins", []):
+            skin["joints"] = [node_map[j] for j in skin.get("joints", [])]
+            if "skeleton" in skin:
+                skin["skeleton"] = node_map[skin["skeleton"]]
+        for animation in gltf.get("animations", []):
+            for channel in animation.get("channels", []):
+                if "node" in channel.get("target", {}):
+                    channel["target"]["node"] = node_map[channel["target"]["node"]]
+        for key in ("meshes", "nodes"):
+            if not gltf[key]:
+                del gltf[key]
+
     def _remove_buffer(self, index: int) -> None:
         del self.json["buffers"][index]
         del self.buffers[index]

@@ -27,13 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from toonprep.errors import ToonprepError, require
+from toonprep.errors import require
 from toonprep.geometry.edges import EDGE_KINDS, feature_edges
 from toonprep.geometry.normals import face_normals
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive
 from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER, TARGET_ELEMENT_ARRAY_BUFFER
-from toonprep.gltf.document import OWNED, index_compaction
+from toonprep.gltf.document import OWNED
 
 NAME = "extract-edges"
 LINES = 1
@@ -258,48 +258,9 @@ def remove_previous(doc: Document) -> None:
     gltf = doc.json
     dead_meshes = {i for i, mesh in enumerate(gltf.get("meshes", [])) if _is_ours(mesh)}
     dead_nodes = {i for i, node in enumerate(gltf.get("nodes", [])) if _is_ours(node)}
-    if not dead_meshes and not dead_nodes:
-        return
-    for skin in gltf.get("skins", []):
-        require(
-            not dead_nodes & set(skin.get("joints", [])) and skin.get("skeleton") not in dead_nodes,
-            "a skin uses a node that a previous extract-edges run added; remove it before rerunning",
-        )
     for animation in gltf.get("animations", []):
         animation["channels"] = [c for c in animation.get("channels", []) if not _is_ours(c)]
-        for channel in animation["channels"]:
-            require(
-                channel.get("target", {}).get("node") not in dead_nodes,
-                "an animation targets a node that a previous extract-edges run added; remove it before rerunning",
-            )
-    node_map = index_compaction(len(gltf.get("nodes", [])), dead_nodes)
-    mesh_map = index_compaction(len(gltf.get("meshes", [])), dead_meshes)
-    gltf["meshes"] = [m for i, m in enumerate(gltf.get("meshes", [])) if i not in dead_meshes]
-    gltf["nodes"] = [n for i, n in enumerate(gltf.get("nodes", [])) if i not in dead_nodes]
-    for node in gltf["nodes"]:
-        if "mesh" in node:
-            if node["mesh"] in dead_meshes:
-                raise ToonprepError("a node draws a mesh that a previous extract-edges run added; remove it first")
-            node["mesh"] = mesh_map[node["mesh"]]
-        if "children" in node:
-            node["children"] = [node_map[c] for c in node["children"] if c not in dead_nodes]
-            if not node["children"]:
-                del node["children"]
-    for scene in gltf.get("scenes", []):
-        if "nodes" in scene:
-            scene["nodes"] = [node_map[n] for n in scene["nodes"] if n not in dead_nodes]
-    for skin in gltf.get("skins", []):
-        skin["joints"] = [node_map[j] for j in skin.get("joints", [])]
-        if "skeleton" in skin:
-            skin["skeleton"] = node_map[skin["skeleton"]]
-    for animation in gltf.get("animations", []):
-        for channel in animation.get("channels", []):
-            target = channel.get("target", {})
-            if "node" in target:
-                target["node"] = node_map[target["node"]]
-    for key in ("meshes", "nodes"):
-        if not gltf[key]:
-            del gltf[key]
+    doc.remove_nodes_and_meshes(dead_nodes, dead_meshes, "a previous extract-edges run")
 
 
 def _is_ours(item: Any) -> bool:
