@@ -246,3 +246,33 @@ def test_step_keeps_other_extras_and_refuses_odd_ones(tiny_glb):
     with pytest.raises(ToonprepError, match="outside 0..1"):
         embed_ramp.apply(doc, embed_ramp.Options(material="1", ramp={"stops": "2:#fff"}))
     assert "extras" not in doc.json["materials"][1]
+
+
+def test_preview_sphere_is_drawn_by_the_toon_shader_with_the_ramp(tmp_path):
+    """With OpenGL the --preview sphere comes from shaders/toon.frag: its inside shows exactly the ramp's colours."""
+    import os
+
+    from toonprep.preview.renderer import get_renderer
+
+    try:
+        get_renderer()
+    except ToonprepError as err:
+        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
+            pytest.fail(f"no OpenGL context: {err}")
+        pytest.skip(f"no OpenGL context: {err}")
+    from scipy import ndimage
+
+    out, preview = tmp_path / "bands.png", tmp_path / "preview.png"
+    assert run_cli("--bands", "3", "--floor", "0.12", "--width", "96", "-o", str(out), "--preview", str(preview)) == 0
+    ramp = np.array(Image.open(out))[0]
+    picture = np.array(Image.open(preview).convert("RGB"))
+    size = 160
+    margin = size // 10
+    sphere = picture[margin : margin + size, 3 * margin + 2 * size - margin : 2 * margin + 3 * size]
+    background = picture[0, 0]
+    inside = ndimage.binary_erosion((sphere != background).any(axis=-1), iterations=2)  # off the MSAA rim
+    colours, counts = np.unique(sphere[inside], axis=0, return_counts=True)
+    in_ramp = (colours[:, None, :] == ramp[None, :, :]).all(axis=-1).any(axis=1)
+    # MSAA may blend a pixel where a band edge meets a triangle edge; everything else is a ramp texel exactly
+    assert counts[~in_ramp].sum() <= 0.001 * counts.sum()
+    assert in_ramp.sum() == 4 and counts[in_ramp].min() > 1000  # the floor and the three bands on a lit sphere

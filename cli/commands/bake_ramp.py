@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from toonprep.errors import require
+from toonprep.errors import ToonprepError, require
 
 NAME = "bake-ramp"
 SUMMARY = "bake a toon ramp texture (colour stops, bands or a preset) to PNG, optionally into a GLB material"
@@ -95,6 +95,19 @@ def _check_png_path(path: Path | None, what: str) -> None:
     require(path is None or path.suffix.lower() == ".png", f"{what} must be a .png file, not {str(path)!r}")
 
 
+def _gl_sphere(ui: Any) -> Any:
+    """The previewer's sphere (the toon shader itself) when an OpenGL context can be made, else None (numpy)."""
+    try:
+        from toonprep.preview.renderer import get_renderer
+        from toonprep.preview.views import ramp_sphere
+
+        get_renderer()
+        return ramp_sphere
+    except ToonprepError as err:
+        ui.warn(f"--preview sphere computed without OpenGL ({err})")
+        return None
+
+
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.gltf.document import write_atomic
     from toonprep.ramp.atlas import build_atlas, load_ramps, ramp_spec
@@ -130,7 +143,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     preview = None
     if args.preview is not None:
         rows = [(pixels[entry["row"]], spec) for entry, (_, spec) in zip(listing["ramps"], ramps, strict=True)]
-        preview = ramp_png(render_preview(rows))
+        preview = ramp_png(render_preview(rows, sphere=_gl_sphere(ui)))
 
     # Everything is computed: only now write the files (each atomically).
     if args.output is not None:

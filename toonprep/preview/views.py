@@ -66,3 +66,31 @@ def render_views(
         for scene in scenes:
             scene.release()
     return result
+
+
+def ramp_sphere(texels: np.ndarray, spec: Any, size: int) -> np.ndarray:
+    """A unit sphere shaded through a ramp by the toon shader (``shaders/toon.frag``), for ``bake-ramp --preview``.
+
+    ``texels`` (W, 3) linear sRGB as baked; ``spec`` a :class:`toonprep.ramp.bake.RampSpec` (its indexing and scale
+    set the shader's); the light and background are those of :mod:`toonprep.ramp.swatch` (whose numpy sphere is
+    the fallback without OpenGL). Returns linear sRGB float64 (size, size, 3), like the swatch.
+    """
+    from ..geometry.shapes import uv_sphere
+    from ..ramp.colorspace import linear_to_srgb, srgb_to_linear
+    from ..ramp.swatch import BACKGROUND, LIGHT
+    from .renderer import DrawItem, Ramp
+
+    positions, normals, _, triangles = uv_sphere(1.0, rings=64, segments=96)
+    ramp = Ramp(np.asarray(texels, np.float32)[None], half_lambert=spec.indexing == "half-lambert", scale=spec.scale)
+    item = DrawItem(positions=positions.astype(np.float32), triangles=triangles, normals=normals.astype(np.float32))
+    background = tuple(float(c) for c in linear_to_srgb(BACKGROUND)) + (1.0,)
+    options = RenderOptions(size=(size, size), background=background, light_direction=tuple(LIGHT), ramp=ramp,
+                            outlines=(), specular=False, rim=False)
+    renderer = get_renderer()
+    scene = renderer.upload([item])
+    try:
+        camera = orbit_camera(scene.center, scene.radius, 0.0, 0.0, None, 1.0, 35.0)
+        image = renderer.render(scene, camera, options)
+    finally:
+        scene.release()
+    return srgb_to_linear(image[..., :3].astype(np.float64) / 255.0)

@@ -1,13 +1,14 @@
 """The ``--preview`` picture: each ramp as a swatch, with a sphere shaded through it beside it.
 
-The sphere is computed analytically per pixel (no renderer): an orthographic unit sphere seen
-along -z, lit by one directional light from the upper left front (:data:`LIGHT`), white albedo,
+``bake-ramp`` draws the sphere with the GL previewer (:func:`toonprep.preview.views.ramp_sphere`, the shaders
+an engine gets). Without OpenGL, and by default here, it is computed analytically per pixel: an orthographic unit
+sphere seen along -z, lit by one directional light from the upper left front (:data:`LIGHT`), white albedo,
 so each pixel shows ``scale · ramp(u)`` with u = max(N·L, 0) or 0.5·N·L + 0.5 as the ramp's
 indexing says, and the ramp read the way the docs tell shaders to: nearest texel, clamped.
 4×4 samples per pixel are averaged in linear light for smooth edges.
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -41,12 +42,18 @@ def shade_sphere(texels: np.ndarray, spec: RampSpec, size: int) -> np.ndarray:
     return colour.reshape(size, _SAMPLES, size, _SAMPLES, 3).mean(axis=(1, 3))
 
 
-def render_preview(ramps: Sequence[tuple[np.ndarray, RampSpec]], size: int = 160) -> np.ndarray:
+def render_preview(
+    ramps: Sequence[tuple[np.ndarray, RampSpec]],
+    size: int = 160,
+    sphere: Callable[[np.ndarray, RampSpec, int], np.ndarray] | None = None,
+) -> np.ndarray:
     """Render one line per ramp, top to bottom: its swatch (2·size × size/3), then its shaded sphere (size × size).
 
     ``ramps``: (texels (W, 3) linear sRGB as baked, spec) pairs; the swatch shows the texels
-    themselves, stretched with nearest filtering. Returns linear sRGB float64 (H, W, 3) in [0, 1].
+    themselves, stretched with nearest filtering. ``sphere(texels, spec, size)`` draws the sphere (default
+    :func:`shade_sphere`; ``bake-ramp`` passes the GL previewer's). Returns linear sRGB float64 (H, W, 3) in [0, 1].
     """
+    sphere = sphere or shade_sphere
     margin = max(size // 10, 2)
     swatch_w, swatch_h = 2 * size, max(size // 3, 1)
     image = np.broadcast_to(BACKGROUND, (margin + len(ramps) * (size + margin), 3 * margin + swatch_w + size, 3)).copy()
@@ -56,5 +63,5 @@ def render_preview(ramps: Sequence[tuple[np.ndarray, RampSpec]], size: int = 160
         y0 = top + (size - swatch_h) // 2
         image[y0 : y0 + swatch_h, margin : margin + swatch_w] = swatch
         left = 2 * margin + swatch_w
-        image[top : top + size, left : left + size] = shade_sphere(texels, spec, size)
+        image[top : top + size, left : left + size] = sphere(texels, spec, size)
     return image
