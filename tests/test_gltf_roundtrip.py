@@ -147,3 +147,22 @@ def test_remove_nodes_and_meshes_renumbers_references():
     assert [n["mesh"] for n in doc.json["nodes"]] == [0, 1]
     assert doc.json["nodes"][0]["children"] == [1] and doc.json["scenes"][0]["nodes"] == [0]
     assert doc.json["animations"][0]["channels"][0]["target"]["node"] == 1
+
+
+@pytest.mark.parametrize(("first", "second"), [(".glb", ".gltf"), (".gltf", ".glb"), (".gltf", ".gltf")])
+def test_toonprep_output_saved_again_in_the_other_container(first, second, tmp_path):
+    """A file toonprep wrote (owned views in it) can be loaded, edited and saved as .glb or .gltf, and read back."""
+    import meshes
+
+    doc = meshes.cube_document()
+    prim = doc.primitives()[0]
+    prim.set_attribute("_A", np.ones((prim.vertex_count, 3), np.float32))
+    doc.save(tmp_path / f"one{first}")
+    again = load(tmp_path / f"one{first}")
+    again.primitives()[0].set_attribute("_B", np.full((prim.vertex_count, 2), 0.5, np.float32))
+    out = tmp_path / "two" / f"two{second}"
+    again.save(out)
+    final = load(out)
+    np.testing.assert_array_equal(final.primitives()[0].attribute("_A"), np.ones((prim.vertex_count, 3)))
+    np.testing.assert_array_equal(final.primitives()[0].positions, meshes.split_cube()[0])
+    assert validator.problems(validator.validate(out)) == {}

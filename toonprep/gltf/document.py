@@ -203,11 +203,16 @@ class Document:
             )
             if others_end <= start:
                 self.buffers[b] = self.buffers[b][:start]
-        toonprep_buffers = [
+                buffer = self.json["buffers"][b]
+                buffer["byteLength"] = min(buffer["byteLength"], start)  # what is left once the views are lifted
+        toonprep_buffers = [  # toonprep's own buffer, or one left empty: nothing else lives there
             b
             for b, buffer in enumerate(self.json.get("buffers", []))
-            if buffer.get("name") == OWNED and all(v.get("name") == OWNED for v in views if v["buffer"] == b)
+            if (buffer.get("name") == OWNED or not self.buffers[b])
+            and all(v.get("name") == OWNED for v in views if v["buffer"] == b)
         ]
+        for i in owned:  # owned views are placed anew when saving; until then they name no real buffer
+            views[i]["buffer"] = 0
         for b in reversed(toonprep_buffers):
             self._remove_buffer(b)
 
