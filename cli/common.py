@@ -82,10 +82,25 @@ def output_path(args: argparse.Namespace) -> Path:
     return source.with_name(source.stem + ".toon.glb")
 
 
+def check_output(args: argparse.Namespace) -> Path:
+    """The output path (see :func:`output_path`), refused now if it cannot be written as glTF: before any work."""
+    target = output_path(args)
+    if target.suffix.lower() not in (".glb", ".gltf"):
+        raise ToonprepError(f"output must end in .glb or .gltf, not {target.name!r}")
+    if target.is_dir():
+        raise ToonprepError(f"output {str(target)!r} is a folder: give a file name ending in .glb or .gltf")
+    return target
+
+
 def load_document(args: argparse.Namespace, ui: UI) -> Document:
-    """Load INPUT as a document, reporting what the loader noted (decoded compression, ...)."""
+    """Load INPUT as a document, reporting what the loader noted (decoded compression, ...).
+
+    For commands that write a file (INPUT, -o, --in-place) the output path is checked first.
+    """
     from toonprep.gltf import load
 
+    if hasattr(args, "in_place"):
+        check_output(args)
     doc = load(args.input, allow_outside=getattr(args, "allow_external", False))
     for note in doc.notes:
         ui.warn(note)

@@ -47,7 +47,8 @@ def _commands() -> list[ModuleType]:
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, as for every other bad input
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        command = self.prog.removeprefix("toonprep").strip()
+        self.exit(2, f"toonprep: error: {command + ': ' if command else ''}{message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -70,7 +70,21 @@ def test_unknown_option_is_one_line_exit_2(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["inspect", "x.glb", "--frobnicate"])
     assert exit_info.value.code == 2
-    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("toonprep: error: ") and "--frobnicate" in lines[0]
+
+
+@pytest.mark.parametrize("target", ["out.txt", "folder.glb"])
+def test_bad_output_path_is_refused_before_any_work(target, tmp_path, capsys):
+    from toonprep.demo import demo_document
+
+    demo_document().save(tmp_path / "robot.glb")
+    (tmp_path / "folder.glb").mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["bake-outline-normals", str(tmp_path / "robot.glb"), "-o", str(tmp_path / target)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and len(captured.err.strip().splitlines()) == 1  # no success line before the error
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
 def test_demo_builds_bakes_and_renders(tmp_path, capsys):

@@ -362,3 +362,19 @@ def test_ellipsoid_transfer_gives_the_face_fewer_shadow_islands(models_dir, tmp_
     face[rows[0] + int(0.55 * (rows[-1] - rows[0])):] = False  # the head: upper part of the picture
     before, after = shadow_islands(images[0], face), shadow_islands(images[1], face)
     assert after < before and after <= 2, (before, after)
+
+
+def test_warns_when_tangent_space_outline_normals_lose_their_frame(models_dir):
+    from toonprep.steps import bake_outline_normals, transfer_normals
+
+    doc = load(models_dir / "CesiumMan.glb")
+    bake_outline_normals.apply(doc, bake_outline_normals.Options(preset="liltoon"))
+    with pytest.warns(UserWarning, match=r"outline normals \(COLOR_0\) are stored in the tangent frame"):
+        transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere"))
+    object_space = load(models_dir / "CesiumMan.glb")
+    bake_outline_normals.apply(object_space, bake_outline_normals.Options())
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        transfer_normals.apply(object_space, transfer_normals.Options(proxy="sphere"))

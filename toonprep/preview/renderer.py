@@ -22,6 +22,7 @@ in [0, 1] like a colour picker's; ``DrawItem.base_color_factor`` and vertex colo
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -362,8 +363,16 @@ class Renderer:
         Raises :class:`ToonprepError` (naming the item) for wrong shapes, NaN values, out-of-range indices or a
         tangent-space outline without tangents, and when nothing drawable remains.
         """
-        with self.ctx:  # current again even if another library (VTK) made its own context current meanwhile
-            return self._upload(items)
+        gc.collect()  # let an unreachable VTK window finalize now, not in the middle of the upload
+        if not self.alive():  # VTK terminated EGL (closing, or garbage-collecting, an offscreen window): start over
+            self.__init__()
+        try:
+            with self.ctx:  # current again even if another library (VTK) made its own context current meanwhile
+                return self._upload(items)
+        except self._mgl.Error:  # the context died in a way alive() did not see: one fresh start, then give up
+            self.__init__()
+            with self.ctx:
+                return self._upload(items)
 
     def _upload(self, items: Sequence[DrawItem]) -> GpuScene:
         scene = GpuScene(items=[], center=np.zeros(3), radius=0.0, _ctx=self.ctx)
@@ -732,11 +741,11 @@ _shared: list[Renderer] = []
 def get_renderer() -> Renderer:
     """The process-wide :class:`Renderer` (one context, programs compiled once).
 
-    Made anew when its context stopped working: VTK (pyvista) terminates the process's EGL display when one of its
-    offscreen windows closes, which invalidates every other EGL context.
+    Its context is made anew when it stopped working (see :meth:`Renderer.upload`): VTK (pyvista) terminates the
+    process's EGL display when one of its offscreen windows closes, which invalidates every other EGL context.
     """
-    if not _shared or not _shared[0].alive():
-        _shared[:] = [Renderer()]
+    if not _shared:
+        _shared.append(Renderer())
     return _shared[0]
 
 

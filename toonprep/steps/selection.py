@@ -13,6 +13,7 @@ also forgets what later normal steps based on a primitive it rewrites, as their 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -207,11 +208,26 @@ def finish(
         mixed = mix_normals(target.base, new, weight, mix)
         row["changed"] = int((mixed != target.base).any(axis=1).sum())
         prim.set_attribute("NORMAL", mixed)
+        _warn_if_outline_frame_changed(prim)
         _forget(prim, later)
         prim.toonprep_extras()[step] = {"accessor": target.base_accessor}
         rows.append(row)
     doc.record_step(step, options)
     return rows
+
+
+def _warn_if_outline_frame_changed(prim: Primitive) -> None:
+    """Tangent-space outline normals (bake-outline-normals' color/uv targets) are relative to NORMAL: say so."""
+    extras = prim.json.get("extras")
+    record = extras.get("toonprep", {}).get("outline_normals") if isinstance(extras, dict) else None
+    if isinstance(record, dict) and record.get("space") == "tangent":
+        channels = ", ".join(c for c in record.get("channels", []) if c not in ("NORMAL", "TANGENT")) or "?"
+        warnings.warn(
+            f"{prim.label}: its outline normals ({channels}) are stored in the tangent frame of the NORMAL just "
+            "replaced; rerun bake-outline-normals after this step",
+            UserWarning,
+            stacklevel=2,
+        )
 
 
 def summary(rows: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
