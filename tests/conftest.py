@@ -25,6 +25,22 @@ def models_dir() -> Path:
     return MODELS
 
 
+@pytest.fixture(scope="session")
+def renderer():
+    """The shared offscreen renderer; skips without an EGL context, fails instead under TOONPREP_REQUIRE_GL=1 (CI)."""
+    import os
+
+    from toonprep.errors import ToonprepError
+    from toonprep.preview.renderer import get_renderer
+
+    try:
+        return get_renderer()
+    except ToonprepError as err:
+        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
+            pytest.fail(f"TOONPREP_REQUIRE_GL=1 but no EGL OpenGL context: {err}")
+        pytest.skip(f"no EGL OpenGL context on this machine: {err}")
+
+
 def corpus_params():
     """pytest params for every corpus model (one skipped param when the corpus is absent)."""
     if not CORPUS:

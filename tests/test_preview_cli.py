@@ -10,7 +10,6 @@ independent bake (exact-position weld, summed face normals) and from the bake-ou
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,6 @@ from meshes import cube_document
 from PIL import Image, ImageSequence
 from scipy import ndimage
 
-from toonprep.errors import ToonprepError
 from toonprep.gltf import load
 from toonprep.gltf.build import add_material, add_mesh, new_document
 from toonprep.preview.images import decode_image
@@ -30,16 +28,7 @@ GREEN, RED = "#00ff00", "#ff0000"
 EXACT = ["--samples", "0", "--background", GREEN, "--outline-color", RED, "--size", "256x256"]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def gl_context():
-    from toonprep.preview.renderer import get_renderer
-
-    try:
-        get_renderer()
-    except ToonprepError as err:
-        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
-            pytest.fail(f"TOONPREP_REQUIRE_GL=1 but no EGL OpenGL context: {err}")
-        pytest.skip(f"no EGL OpenGL context on this machine: {err}")
+pytestmark = pytest.mark.usefixtures("renderer")  # every test here renders (conftest: skip or fail without GL)
 
 
 def preview(tmp_path: Path, model: Path, *options: str) -> np.ndarray:

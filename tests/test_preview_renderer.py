@@ -7,8 +7,6 @@ outline encodings, flat vs split face normals). Antialiasing is off wherever col
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -21,16 +19,6 @@ from toonprep.preview.renderer import DrawItem, Ramp, Renderer, RenderOptions, g
 GREEN = (0.0, 1.0, 0.0, 1.0)   # background
 RED = (1.0, 0.0, 0.0, 1.0)     # outlines
 SIZE = (256, 256)
-
-
-@pytest.fixture(scope="module")
-def renderer() -> Renderer:
-    try:
-        return get_renderer()
-    except ToonprepError as err:
-        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
-            pytest.fail(f"TOONPREP_REQUIRE_GL=1 but no EGL OpenGL context: {err}")
-        pytest.skip(f"no EGL OpenGL context on this machine: {err}")
 
 
 def options(**changes) -> RenderOptions:

@@ -248,18 +248,8 @@ def test_step_keeps_other_extras_and_refuses_odd_ones(tiny_glb):
     assert "extras" not in doc.json["materials"][1]
 
 
-def test_preview_sphere_is_drawn_by_the_toon_shader_with_the_ramp(tmp_path):
+def test_preview_sphere_is_drawn_by_the_toon_shader_with_the_ramp(tmp_path, renderer):
     """With OpenGL the --preview sphere comes from shaders/toon.frag: its inside shows exactly the ramp's colours."""
-    import os
-
-    from toonprep.preview.renderer import get_renderer
-
-    try:
-        get_renderer()
-    except ToonprepError as err:
-        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
-            pytest.fail(f"no OpenGL context: {err}")
-        pytest.skip(f"no OpenGL context: {err}")
     from scipy import ndimage
 
     out, preview = tmp_path / "bands.png", tmp_path / "preview.png"

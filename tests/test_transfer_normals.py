@@ -4,7 +4,6 @@ corpus through the validator, and the rendered face (shadow islands) before and 
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -327,17 +326,11 @@ def shadow_islands(image, face):
     return int((sizes >= 4).sum())  # ignore specks of a pixel or two at the silhouette
 
 
-def test_ellipsoid_transfer_gives_the_face_fewer_shadow_islands(models_dir, tmp_path):
+def test_ellipsoid_transfer_gives_the_face_fewer_shadow_islands(models_dir, tmp_path, renderer):
     from toonprep.preview.camera import orbit_camera
-    from toonprep.preview.renderer import RenderOptions, get_renderer
+    from toonprep.preview.renderer import RenderOptions
     from toonprep.preview.scene import draw_items
 
-    try:
-        renderer = get_renderer()
-    except ToonprepError as err:
-        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
-            pytest.fail(f"TOONPREP_REQUIRE_GL=1 but no EGL OpenGL context: {err}")
-        pytest.skip(f"no EGL OpenGL context: {err}")
     doc = load(models_dir / "LeePerrySmith.glb")
     prim = doc.primitives()[0]
     head = np.clip(prim.positions[:, 1] / 0.6, 0.0, 1.0)  # the head is above y = 0, the shoulders below
