@@ -4,9 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# System libraries: EGL/Mesa for offscreen rendering, libusb for open3d's import, Node for the Khronos validator.
+# System libraries: EGL/Mesa for offscreen rendering, libusb for open3d's import, Node for the Khronos validator,
+# chromium for the browser tests (tests/browser.py).
 need=()
-for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0; do
+for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0 chromium; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 # Node may come from Debian (nodejs + npm) or from NodeSource (nodejs, npm included): ask only for what is missing.
@@ -23,5 +24,6 @@ fi
 
 python3 -m pip install --quiet --disable-pip-version-check -e ".[dev,all]"
 npm install --prefix tools/validator --no-audit --no-fund --silent
+npm install --prefix tools/browser --no-audit --no-fund --silent
 
 exec python3 -m pytest -q "$@"
