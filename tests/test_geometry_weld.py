@@ -153,18 +153,39 @@ def test_without_conflicts_triangles_change_nothing():
     np.testing.assert_array_equal(constrained, weld_positions(points, 1e-4)[0])
 
 
-def test_exact_weld_keeps_corners_of_a_degenerate_triangle_apart():
-    # Triangle 0 has two corners at the same point; vertex 3 is a third copy of that point in another triangle.
+def test_exact_weld_welds_the_corners_of_a_sliver_triangle():
+    # Triangle 0 is a zero-area sliver: two corners on one position, which vertex 3 of triangle 1 shares too.
+    # Tolerance 0 is the plain exact weld: triangles never split a position (issue 10: splitting it cut the
+    # adjacency of every edge through it).
     points = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=np.float32)
     triangles = np.array([[0, 1, 2], [3, 4, 5]])
     np.testing.assert_array_equal(weld_positions(points)[0], [0, 0, 1, 0, 2, 3])
-    # Each vertex joins the first vertex of its position unless that joins two corners of a triangle.
-    np.testing.assert_array_equal(weld_positions(points, triangles=triangles)[0], [0, 1, 2, 0, 3, 4])
+    np.testing.assert_array_equal(weld_positions(points, triangles=triangles)[0], [0, 0, 1, 0, 2, 3])
+
+
+@given(st.integers(0, 2**32 - 1))
+@settings(max_examples=40, deadline=None)
+def test_exact_weld_ignores_triangles_property(seed):
+    rng = np.random.default_rng(seed)
+    points = rng.integers(0, 4, size=(30, 3)).astype(np.float32)  # many repeated positions
+    triangles = rng.integers(0, 30, size=(20, 3))
+    group, g = weld_positions(points, 0.0, triangles)
+    np.testing.assert_array_equal(group, exact_oracle(points))
+    assert g == len(set(map(bytes, points)))
+
+
+def test_tolerance_weld_keeps_corners_of_a_small_triangle_apart():
+    # Above tolerance 0 the one-triangle rule holds: a triangle smaller than the tolerance is not collapsed.
+    points = np.array([[0, 0, 0], [1e-4, 0, 0], [0, 1e-4, 0], [1e-4, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)
+    triangles = np.array([[0, 1, 2], [3, 4, 5]])
+    group = weld_positions(points, 1e-3, triangles)[0]
+    assert len(set(group[[0, 1, 2]])) == 3
+    assert group[1] == group[3]
 
 
 def test_repeated_index_triangles_are_ignored_by_the_constraint():
-    points = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0]], dtype=np.float32)
-    np.testing.assert_array_equal(weld_positions(points, triangles=np.array([[0, 0, 2]]))[0], [0, 0, 1])
+    points = np.array([[0, 0, 0], [1e-5, 0, 0], [1, 0, 0]], dtype=np.float32)
+    np.testing.assert_array_equal(weld_positions(points, 1e-3, triangles=np.array([[0, 0, 2]]))[0], [0, 0, 1])
 
 
 def test_empty_input():

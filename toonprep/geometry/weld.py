@@ -32,12 +32,17 @@ def weld_positions(
       transitive (connected components of the "within D" graph), so a group may be wider than D along a chain of
       close points. Pairs come from a KD-tree, so there is no grid and no split at cell borders.
 
-    With ``triangles`` ``(m, 3)`` integer, two *different* corners of one triangle never end up in the same group
-    (a triangle that repeats an index is ignored for this rule). Candidate welds are then taken one at a time —
-    tolerance: pairs in order of increasing distance, ties by ``(i, j)``; exact: each vertex with the first vertex
-    of its position, in vertex order — and a weld is refused when the two groups together would hold two corners of
-    one triangle. So every group is connected by accepted welds, and two vertices within the tolerance that stay
-    apart were kept apart by that rule. Without conflicts the result equals the unconstrained weld.
+    ``triangles`` ``(m, 3)`` integer applies only to ``tolerance > 0``: two *different* corners of one triangle then
+    never end up in the same group (a triangle that repeats an index is ignored for this rule), so a weld never
+    collapses a small triangle. Candidate welds are taken one at a time, pairs in order of increasing distance, ties
+    by ``(i, j)``, and a weld is refused when the two groups together would hold two corners of one triangle. So every
+    group is connected by accepted welds, and two vertices within the tolerance that stay apart were kept apart by
+    that rule. Without conflicts the result equals the unconstrained weld.
+
+    At ``tolerance == 0`` the weld is always the plain exact weld and ``triangles`` is only checked: bit-identical
+    positions are one position, also when two corners of a zero-area sliver triangle share it. Splitting such a
+    position would cut every edge through it (adjacency, feature edges and brushes see a false border); kernels
+    that need it treat the sliver itself as degenerate instead.
     """
     points = _as_points(positions)
     tolerance = float(tolerance)
@@ -48,24 +53,16 @@ def weld_positions(
         return np.zeros(0, dtype=np.int64), 0
 
     if tolerance == 0.0:
-        group, g = exact_row_groups(points)
-        if tri is None or not _has_conflict(group, tri):
-            return group, g
-        # Constrained: each vertex proposes a weld with the first vertex of its exact position.
-        first = np.full(g, n, dtype=np.int64)
-        np.minimum.at(first, group, np.arange(n, dtype=np.int64))
-        edge_a = first[group]
-        others = np.flatnonzero(edge_a != np.arange(n))
-        edge_a, edge_b = edge_a[others], others
-    else:
-        from scipy.spatial import cKDTree
+        return exact_row_groups(points)
 
-        pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray").astype(np.int64, copy=False)
-        edge_a, edge_b = pairs[:, 0], pairs[:, 1]
-        if tri is not None:
-            d2 = np.square(points[edge_a].astype(np.float64) - points[edge_b]).sum(axis=1)
-            order = np.lexsort((edge_b, edge_a, d2))
-            edge_a, edge_b = edge_a[order], edge_b[order]
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray").astype(np.int64, copy=False)
+    edge_a, edge_b = pairs[:, 0], pairs[:, 1]
+    if tri is not None:
+        d2 = np.square(points[edge_a].astype(np.float64) - points[edge_b]).sum(axis=1)
+        order = np.lexsort((edge_b, edge_a, d2))
+        edge_a, edge_b = edge_a[order], edge_b[order]
 
     if tri is None:
         root = _union_edges(n, edge_a, edge_b, np.zeros((0, 3), np.int64), np.zeros(n + 1, np.int64),
@@ -110,15 +107,6 @@ def _as_triangles(triangles: np.ndarray, n: int) -> np.ndarray:
     if tri.size and (int(tri.min()) < 0 or int(tri.max()) >= n):
         raise ToonprepError(f"triangle indices must lie in [0, {n}), got [{int(tri.min())}, {int(tri.max())}]")
     return np.ascontiguousarray(tri, dtype=tri.dtype if tri.dtype in (np.int32, np.uint32, np.int64) else np.int64)
-
-
-def _has_conflict(group: np.ndarray, tri: np.ndarray) -> bool:
-    """True when some triangle has two different corners in the same group."""
-    g = group[tri]
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        if np.any((g[:, a] == g[:, b]) & (tri[:, a] != tri[:, b])):
-            return True
-    return False
 
 
 def _vertex_triangles(tri: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

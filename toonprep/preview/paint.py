@@ -27,8 +27,8 @@ Brushes (one *dab* = the brush applied once at a world point)
 
 Split vertices and ``keep_sharp``
     Vertices of one mesh that share a position exactly (UV seams, hard-edge splits, primitive borders: welded with
-    :func:`toonprep.geometry.weld.weld_positions` over all primitives of the mesh, never two corners of one
-    triangle) are one point of the surface: they always get the same weight.
+    :func:`toonprep.geometry.weld.weld_positions` over all primitives of the mesh, an exact weld) are one point
+    of the surface: they always get the same weight.
 
     * ``keep_sharp`` off (default): they also get the same target, so split normals converge and become one where a
       stroke reaches full strength (a hard edge painted over softens). ``smooth`` averages over weld groups.
@@ -506,10 +506,8 @@ class PaintSession:
                 usable = _unit_or_zero(usable)
             self._usable_normals[key] = usable
             normals.append(usable)
-        offsets = np.cumsum([0] + [len(p) for p in positions])
         all_positions = np.concatenate(positions)
-        all_triangles = np.concatenate([t + o for t, o in zip(triangles, offsets, strict=False)])
-        weld, weld_count = weld_positions(all_positions, 0.0, all_triangles)
+        weld, weld_count = weld_positions(all_positions)
         smooth, smooth_count = exact_row_groups(np.column_stack([weld.astype(np.float64), np.concatenate(normals)]))
         weld_of_smooth = np.empty(smooth_count, dtype=np.int64)
         weld_of_smooth[smooth] = weld
