@@ -217,7 +217,7 @@ def test_morph_deltas_reproduce_the_outline_normals_of_the_morphed_mesh(tmp_path
 @pytest.mark.parametrize("name", ["AnimatedMorphCube.glb", "MorphPrimitivesTest/MorphPrimitivesTest.gltf"])
 def test_tangent_space_morph_deltas_follow_the_morphed_frame(name):
     doc = load(corpus_model(name))
-    apply(doc, Options(target="uv:1", encoding="octahedral"))
+    apply(doc, Options(target="uv:1", encoding="octahedral", fill_sets=True))
     for prim in doc.primitives():
         base = prim.attribute("TEXCOORD_1").astype(np.float64)
         tangents = prim.attribute("TANGENT").astype(np.float64)  # AnimatedMorphCube's own, with morph deltas
@@ -247,7 +247,7 @@ def test_channels_with_data_need_overwrite():
     assert doc.primitives()[0].attribute("COLOR_0").shape[1] == 4
 
 
-def test_missing_normals_are_computed_and_missing_uvs_refused_for_tangent_space():
+def test_missing_normals_are_computed():
     fox = load(corpus_model("Fox.glb"))  # skinned, no NORMAL, every triangle has its own vertices
     report = apply(fox, Options(preset="liltoon"))
     assert "flat face normals" in report["primitives"][0]["notes"][0]
@@ -266,10 +266,6 @@ def test_missing_normals_are_computed_and_missing_uvs_refused_for_tangent_space(
     assert "angle-weighted vertex normals" in report["primitives"][0]["notes"][0]
     expected = igl.per_vertex_normals(sphere.vertices, sphere.faces, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
     np.testing.assert_allclose(doc.primitives()[0].normals, expected, atol=1e-5)
-    with pytest.raises(ToonprepError, match="no TANGENT and no TEXCOORD_0"):
-        apply(load(corpus_model("Box.glb")), Options(preset="unity-uv"))
-    with pytest.raises(ToonprepError, match="which tangents would be built from, is the target"):
-        apply(load(corpus_model("Duck.glb")), Options(target="uv:0", overwrite=True))
 
 
 def test_width_is_copied_from_a_channel():
@@ -316,7 +312,8 @@ VARIANTS = {
     "tangent": Options(preset="tangent", overwrite=True),
     "liltoon": Options(preset="liltoon", overwrite=True),
     "unity-uv": Options(preset="unity-uv", overwrite=True),
-    "color1-object": Options(target="color:1", space="object", encoding="unorm16", width=0.5, overwrite=True),
+    "color1-object": Options(target="color:1", space="object", encoding="unorm16", width=0.5, overwrite=True,
+                             fill_sets=True),
     "uv0-object": Options(target="uv:0", space="object", encoding="unorm16", overwrite=True, scope="scene"),
 }
 NOT_APPLICABLE = ("no TANGENT and no TEXCOORD",)

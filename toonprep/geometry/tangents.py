@@ -1,4 +1,5 @@
-"""Per-vertex tangent frames (MikkTSpace approach) and conversion of vectors to and from tangent space.
+"""Per-vertex tangent frames (MikkTSpace approach, or from the normal alone) and conversion of vectors to and from
+tangent space.
 
 Frame convention (glTF, Blender, Unity, three.js): ``tangent = (Tx, Ty, Tz, w)`` with ``w = +1 or -1``; the
 bitangent is ``B = cross(N, T) * w``. Tangent-space coordinates are ``x`` along T, ``y`` along B, ``z`` along N.
@@ -52,6 +53,34 @@ def generate_tangents(
     out[:, :3] = _unit_rows(t)
     out[lost, :3] = _any_tangent(unit_normal[lost])
     out[:, 3] = np.where((acc[:, 3] >= 0) | lost, 1.0, -1.0)
+    return out
+
+
+def basis_tangents(normals: np.ndarray) -> np.ndarray:
+    """Per-vertex tangents ``(n, 4)`` float32 built from the normal alone, for meshes without UVs.
+
+    The branchless orthonormal basis of Duff et al., "Building an Orthonormal Basis, Revisited" (JCGT 2017): with
+    ``N = (x, y, z)`` normalised (in float64), ``s = copysign(1, z)``, ``a = -1 / (s + z)``, ``b = x * y * a``,
+    ``T = (1 + s * x * x * a, s * b, -s * x)`` and ``w = +1``; the shader's ``B = cross(N, T) * w`` is then
+    ``(b, s + y * y * a, -y)``, so ``(T, B, N)`` is a right-handed orthonormal frame. A zero normal is taken as +Z
+    (as :func:`to_tangent_space` does). ``T`` is a function of the normal only, so vertices with bit-identical
+    normals (welded copies of one position) get bit-identical tangents, and the result does not depend on vertex
+    order. The frame turns continuously with the normal except across ``z = 0`` where ``s`` flips sign (a
+    rotation about N, harmless for per-vertex data decoded in the same frame it was encoded in).
+    """
+    array = np.asarray(normals)
+    require(array.ndim == 2 and array.shape[1] == 3, f"normals must have shape (n, 3), got {array.shape}")
+    nrm = _unit_rows(_vectors(array, array.shape[0], 3, "normals"))
+    nrm[~nrm.any(axis=1), 2] = 1.0
+    x, y, z = nrm[:, 0], nrm[:, 1], nrm[:, 2]
+    s = np.copysign(1.0, z)
+    a = -1.0 / (s + z)
+    b = x * y * a
+    out = np.empty((nrm.shape[0], 4), dtype=np.float32)
+    out[:, 0] = 1.0 + s * x * x * a
+    out[:, 1] = s * b
+    out[:, 2] = -s * x
+    out[:, 3] = 1.0
     return out
 
 

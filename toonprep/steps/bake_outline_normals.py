@@ -51,12 +51,15 @@ import numpy as np
 from toonprep.errors import ToonprepError, require
 from toonprep.geometry.encodings import encode_unit_to_color, octahedral_encode, octahedral_encode_unorm, quantize_unorm
 from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals, vertex_normals
-from toonprep.geometry.tangents import generate_tangents, to_tangent_space
+from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
 
 NAME = "bake-outline-normals"
 RECORD = "outline_normals"
+#: Where ``toonprep paint`` lists the mask channels it painted in a primitive (``extras.toonprep.paint_masks``):
+#: ``{attribute: {"components": "a", "created": bool}}``.
+PAINT_RECORD = "paint_masks"
 SCOPES = ("primitive", "mesh", "scene")
 TARGETS = ("attribute", "tangent", "color", "uv")
 SPACES = ("object", "tangent")
@@ -81,8 +84,8 @@ DECODE = {
 }
 #: Engine conventions; explicit options override a preset's values.
 PRESETS: dict[str, dict[str, Any]] = {
-    "liltoon": {"target": "color:0", "space": "tangent", "encoding": "unorm8", "width": 1.0},
-    "unity-uv": {"target": "uv:3", "space": "tangent", "encoding": "octahedral"},
+    "liltoon": {"target": "color:0", "space": "tangent", "encoding": "unorm8", "default_width": 1.0},
+    "unity-uv": {"target": "uv:3", "space": "tangent", "encoding": "octahedral", "fill_sets": True},
     "tangent": {"target": "tangent", "space": "object", "encoding": "float"},
     "threejs": {"target": "attribute", "name": "_OUTLINE_NORMAL", "space": "object", "encoding": "float"},
 }
@@ -99,9 +102,15 @@ class Options:
     ``_OUTLINE_NORMAL``; must start with ``_``). ``space``: ``object`` or ``tangent`` (default :data:`DEFAULT_SPACE`).
     ``encoding``: one of :data:`ENCODINGS` for the target (default the first). ``width``: COLOR alpha: a number in
     [0, 1], or a channel component to copy (``color.r``, ``color:1.a``, ``_WIDTH``, ``_WIDTH.x``); default: keep the
-    channel's alpha, else 1. ``scope``: ``primitive``, ``mesh`` (default), ``scene``. ``weighting``: ``angle``
-    (default), ``area``, ``uniform``. ``weld_tolerance``: model units, 0 (default) = exact. ``morph_targets``: write
-    morph-target deltas (default True). ``overwrite``: allow replacing channels that hold data (default False).
+    alpha when it holds a width toonprep knows (an earlier bake's, or a mask painted by ``toonprep paint``), else the
+    preset's width (``liltoon``: 1), else the channel's alpha, else 1. ``scope``: ``primitive``, ``mesh`` (default),
+    ``scene``. ``weighting``: ``angle`` (default), ``area``, ``uniform``. ``weld_tolerance``: model units, 0
+    (default) = exact. ``morph_targets``: write morph-target deltas of the channel (default True). ``overwrite``:
+    allow replacing channels that hold data (default False; the replaced channel is kept in the record and comes
+    back when the bake is redone elsewhere or removed, :func:`remove`). ``next_free``: when the COLOR/TEXCOORD
+    target holds data, store in the next free set of that kind instead (default False). ``fill_sets``: allow a set
+    number beyond the next free one by adding the missing lower sets (COLOR white, TEXCOORD zero; default False,
+    the ``unity-uv`` preset sets it).
     """
 
     preset: str | None = None
@@ -115,6 +124,8 @@ class Options:
     weld_tolerance: float = 0.0
     morph_targets: bool = True
     overwrite: bool = False
+    next_free: bool = False
+    fill_sets: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -126,7 +137,9 @@ class Plan:
     set_index: int
     space: str
     encoding: str
-    width: float | str | None
+    width: float | str | None  # explicit width (a number or a channel component)
+    default_width: float | None = None  # the preset's width where the alpha holds no width toonprep knows
+    fill_sets: bool = False
 
     @property
     def decode(self) -> str:
@@ -180,7 +193,15 @@ def plan_of(options: Options) -> Plan:
     require(options.scope in SCOPES, f"scope must be one of {', '.join(SCOPES)}, got {options.scope!r}")
     require(options.weighting in WEIGHTINGS, f"weighting must be one of {', '.join(WEIGHTINGS)}")
     require(np.isfinite(options.weld_tolerance) and options.weld_tolerance >= 0, "weld tolerance must be >= 0")
-    return Plan(target, channel, set_index, space, encoding, width)
+    default_width = preset.get("default_width")
+    fill_sets = bool(pick("fill_sets", False))
+    return Plan(target, channel, set_index, space, encoding, width, default_width, fill_sets)
+
+
+def _retargeted(plan: Plan, set_index: int) -> Plan:
+    """``plan`` with its COLOR/TEXCOORD set number changed (``next_free``)."""
+    prefix = plan.channel.rsplit("_", 1)[0]
+    return dataclasses.replace(plan, channel=f"{prefix}_{set_index}", set_index=set_index)
 
 
 _WIDTH_SOURCE = re.compile(r"(?:color(?::(\d+))?\.([rgba]))|(?:(_[A-Za-z0-9_]+)(?:\.([xyzw]))?)")
@@ -191,14 +212,22 @@ class _Job:
     """One primitive: what it needs and what it gets."""
 
     prim: Primitive
+    plan: Plan  # the options' plan, or one redirected to the next free set (``next_free``)
     ours: set[str]  # channels a previous run wrote
+    view: dict[str, int]  # the attributes as they are once a previous run's work is undone (:func:`_restored`)
     normals: np.ndarray | None
     tangents: np.ndarray | None = None  # (n, 4) frame for tangent space
-    generate_tangents_from: str | None = None  # TEXCOORD_k the generated TANGENT comes from
+    tangent_frame: str | None = None  # where the frame comes from: "TANGENT", "TEXCOORD_k" or "NORMAL"
     fill: list[str] = field(default_factory=list)  # missing lower COLOR/TEXCOORD sets
-    width: np.ndarray | None = None
+    width: np.ndarray | None = None  # COLOR alpha
+    previous: np.ndarray | None = None  # the target channel's values where it holds data (TANGENT's w)
     notes: list[str] = field(default_factory=list)
     computed_normals: bool = False  # the primitive had no NORMAL: the computed one is written too
+    flat_normals: bool = False  # ... and it holds flat face normals
+
+    @property
+    def generates_tangents(self) -> bool:
+        return self.tangent_frame not in (None, "TANGENT")
 
 
 def apply(doc: Document, options: Options) -> dict[str, Any]:
@@ -208,7 +237,7 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     jobs = [_prepare(prim, plan, options) for prim in prims]  # every refusal happens before any change
     notes: list[str] = []
     results = _outline_by_scope(doc, prims, options, notes)
-    rows = [_store(job, plan, options, *results[i]) for i, job in enumerate(jobs)]
+    rows = [_store(job, options, *results[i]) for i, job in enumerate(jobs)]
     doc.record_step(NAME, dataclasses.asdict(options))
     changed = sum(row["changed"] for row in rows)
     return {
@@ -222,50 +251,231 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     }
 
 
+# ------------------------------------------------------------------------------------------------ undoing
+def remove(doc: Document) -> dict[str, Any]:
+    """Undo every bake in ``doc``: remove the channels bake-outline-normals wrote (the outline channel and its
+    morph deltas, a generated NORMAL or TANGENT, added COLOR/TEXCOORD sets), put back the channels it replaced
+    (the same accessors, so the same JSON and bytes as in its input, at their place among the attributes), and
+    drop its record. Returns ``{"primitives": n, "restored": [channel, ...]}`` (n = primitives that had a bake)."""
+    count, restored = 0, []
+    for prim in doc.primitives(triangles_only=False):
+        if _record(prim) is not None or _kept(prim):
+            count += 1
+            restored += _unbake(prim)
+    record = doc.json.get("asset", {}).get("extras", {})
+    steps = record.get("toonprep", {}).get("steps") if isinstance(record.get("toonprep"), dict) else None
+    if isinstance(steps, list):
+        steps[:] = [s for s in steps if not (isinstance(s, dict) and s.get("name") == NAME)]
+        if not steps:
+            del record["toonprep"]
+            if not record:
+                del doc.json["asset"]["extras"]
+    return {"primitives": count, "restored": restored}
+
+
+def _kept(prim: Primitive) -> dict[str, dict[str, Any]]:
+    """The replaced originals kept in ``primitive.extras.toonprep``: entries named ``outline_normals.original...``
+    ``{"accessor": i, "channel": name, "position": k[, "target": t]}`` (k: the key's place in the attributes or
+    target dict)."""
+    extras = prim.json.get("extras")
+    owned = extras.get("toonprep") if isinstance(extras, dict) else None
+    if not isinstance(owned, dict):
+        return {}
+    return {k: v for k, v in owned.items() if k.startswith(_ORIGINAL) and isinstance(v, dict)}
+
+
+_ORIGINAL = f"{RECORD}.original."
+
+
+def _restored(prim: Primitive) -> tuple[dict[str, int], list[dict[str, int]]]:
+    """(attributes, morph targets) as they are once the previous bake is undone (the document is not changed)."""
+    record = _record(prim) or {}
+    ours = set(record.get("channels", []))
+    attributes = {k: v for k, v in prim.attributes.items() if k not in ours}
+    targets = [{k: v for k, v in t.items() if k not in ours} for t in prim.json.get("targets", [])]
+    for entry in _kept(prim).values():
+        holder = attributes if "target" not in entry else targets[entry["target"]]
+        holder[entry["channel"]] = entry["accessor"]
+    return attributes, targets
+
+
+def _unbake(prim: Primitive, prune: bool = True) -> list[str]:
+    """Undo the previous bake on ``prim`` (see :func:`remove`); returns the channels put back. ``prune`` drops
+    ``extras.toonprep`` and ``extras`` when they are left empty."""
+    record = _record(prim) or {}
+    kept = _kept(prim)
+    for name in record.get("channels", []):
+        prim.remove_attribute(name)
+    restored = []
+    for entry in sorted(kept.values(), key=lambda e: e["position"]):
+        if "target" in entry:
+            holder = prim.json["targets"][entry["target"]]
+        else:
+            holder = prim.attributes
+            restored.append(entry["channel"])
+        _insert(holder, entry["position"], entry["channel"], entry["accessor"])
+    owned = prim.toonprep_extras()
+    for key in [RECORD, *kept]:
+        owned.pop(key, None)
+    if prune and not owned:
+        del prim.json["extras"]["toonprep"]
+        if not prim.json["extras"]:
+            del prim.json["extras"]
+    return restored
+
+
+def _insert(holder: dict[str, Any], position: int, key: str, value: Any) -> None:
+    """Put ``key: value`` at ``position`` among the keys of ``holder`` (in place)."""
+    items = [(k, v) for k, v in holder.items() if k != key]
+    items.insert(min(position, len(items)), (key, value))
+    holder.clear()
+    holder.update(items)
+
+
+def _keep_original(prim: Primitive, view: dict[str, int], targets: list[dict[str, int]], channel: str) -> dict:
+    """Entries that keep ``channel``'s accessor and its morph deltas as the restored view holds them."""
+    entries: dict[str, dict[str, Any]] = {}
+    if channel in view:
+        entries[_ORIGINAL + channel] = {"accessor": view[channel], "channel": channel,
+                                        "position": list(view).index(channel)}
+    for t, target in enumerate(targets):
+        if channel in target:
+            entries[f"{_ORIGINAL}{channel}.target.{t}"] = {
+                "accessor": target[channel], "channel": channel, "position": list(target).index(channel), "target": t}
+    return entries
+
+
 # ------------------------------------------------------------------------------------------------ checks
 def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     record = _record(prim)
     ours = set(record.get("channels", [])) if record else set()
-    job = _Job(prim, ours, prim.normals)
-    if job.normals is None or "NORMAL" in ours:
-        job.normals, note = missing_normals(prim.positions, prim.triangles)
+    view, _ = _restored(prim)
+    job = _Job(prim, plan, ours, view, prim.normals)
+    if "NORMAL" not in view:
+        job.normals, job.flat_normals = _generated_normals(prim.positions, prim.triangles)
         job.computed_normals = True
-        job.notes.append(note)
+        job.notes.append(_NORMAL_NOTES[job.flat_normals])
     if job.normals is not None and not np.isfinite(job.normals).all():
         bad = ~np.isfinite(job.normals).all(axis=1)
         job.normals = np.where(bad[:, None], 0.0, job.normals).astype(np.float32)
         job.notes.append(f"{int(bad.sum())} NORMAL values are NaN or infinite: treated as zero")
     channel = plan.channel
-    if channel in prim.attributes and channel not in ours and not options.overwrite:
-        raise ToonprepError(f"{prim.label}: {channel} already holds {_what(prim, channel)}; pass --overwrite to "
-                            f"replace it, or choose another target")
+    occupant = None if channel in ours else _occupant(prim, view, channel)
+    if occupant is not None and not options.overwrite:
+        free = _next_free(view, channel)
+        if options.next_free and plan.target in ("color", "uv"):
+            job.plan = plan = _retargeted(plan, free)
+            job.notes.append(f"{channel} holds {occupant}: outline normals stored in {plan.channel} instead")
+            channel, occupant = plan.channel, None
+        else:
+            raise ToonprepError(f"{prim.label}: {channel} already holds {occupant}; pass --overwrite to replace it "
+                                f"(it is kept in the file and comes back when the bake is redone elsewhere), or "
+                                f"choose another target")
     if plan.target == "tangent" and not options.overwrite and _normal_texture(prim):  # even over our own TANGENT
         raise ToonprepError(f"{prim.label}: its material has a normal texture, which needs TANGENT for the normal "
                             f"map's frame; pass --overwrite to store the outline normal there anyway")
     if plan.target in ("color", "uv"):
         prefix = channel.rsplit("_", 1)[0]
-        lower = [f"{prefix}_{k}" for k in range(plan.set_index)]
-        job.fill = [name for name in lower if name not in prim.attributes or name in ours]
+        job.fill = [f"{prefix}_{k}" for k in range(plan.set_index) if f"{prefix}_{k}" not in view]
+        free = _next_free(view, channel)
+        if job.fill and not plan.fill_sets:
+            raise ToonprepError(f"{prim.label}: {channel} would leave {', '.join(job.fill)} empty (glTF numbers "
+                                f"{prefix} sets from 0 without gaps); use --target {plan.target}:{free}, or "
+                                f"--fill-sets to add them ({'white' if prefix == 'COLOR' else 'zero'})")
+    if channel in view:
+        job.previous = prim.doc.read_accessor(view[channel])
     if plan.space == "tangent":
-        if "TANGENT" in prim.attributes and "TANGENT" not in ours:  # ours: generated, or outline normals
-            job.tangents = prim.attribute("TANGENT").astype(np.float64)
-            require(job.tangents.shape == (prim.vertex_count, 4), f"{prim.label}: TANGENT is not a VEC4")
-            no_frame = int((np.linalg.norm(np.cross(_unit(job.normals.astype(np.float64)),
-                                                    _unit(job.tangents[:, :3])), axis=1) < 1e-6).sum())
-            if no_frame:
-                job.notes.append(f"{no_frame} vertices have a TANGENT along NORMAL (or zero): no tangent frame, "
-                                 f"so shaders cannot decode their outline normal (stored for a substitute frame)")
-        else:
-            uv = f"TEXCOORD_{(_normal_texture(prim) or {}).get('texCoord', 0)}"
-            require(uv != channel, f"{prim.label} has no TANGENT, and {uv}, which tangents would be built from, is "
-                                   f"the target: choose another uv set or --space object")
-            require(uv in prim.attributes,
-                    f"{prim.label} has no TANGENT and no {uv} to build tangents from; use --space object")
-            job.generate_tangents_from = uv
-            job.tangents = _generate_tangents(prim, job.normals, uv)
+        _tangent_frame(job)
     if isinstance(plan.width, str):
         job.width = _read_width(prim, plan.width)
+    elif plan.target == "color":
+        job.width = _default_width(job)
     return job
+
+
+def _next_free(view: dict[str, int], channel: str) -> int:
+    prefix = channel.rsplit("_", 1)[0]
+    k = 0
+    while f"{prefix}_{k}" in view:
+        k += 1
+    return k
+
+
+def _occupant(prim: Primitive, view: dict[str, int], channel: str) -> str | None:
+    """What ``channel`` holds in the restored view that must not be replaced without ``overwrite``; None when it
+    is free: absent, a COLOR set that is constant white (1, 1, 1[, 1]: exporters' default, the identity on the
+    base colour), or a COLOR set that ``toonprep paint`` created and painted in alpha only (a width mask)."""
+    if channel not in view:
+        return None
+    if channel.startswith("COLOR_"):
+        values = prim.doc.read_accessor(view[channel])
+        if values.size and bool(np.all(values.astype(np.float64) == 1.0)):
+            return None
+        mask = _painted(prim, channel)
+        if mask is not None and mask.get("created") is True and set(str(mask.get("components", ""))) <= {"a"}:
+            return None
+    return _what(prim, channel)
+
+
+def _painted(prim: Primitive, channel: str) -> dict[str, Any] | None:
+    """What ``toonprep paint`` recorded about its masks in ``channel`` (``extras.toonprep.paint_masks``)."""
+    extras = prim.json.get("extras")
+    masks = extras.get("toonprep", {}).get(PAINT_RECORD) if isinstance(extras, dict) else None
+    entry = masks.get(channel) if isinstance(masks, dict) else None
+    return entry if isinstance(entry, dict) else None
+
+
+def _default_width(job: _Job) -> np.ndarray:
+    """COLOR alpha without an explicit width: the alpha where it holds a width toonprep knows (this channel is an
+    earlier bake's, or ``toonprep paint`` painted its alpha), else the preset's width, else the alpha the channel
+    already has, else 1."""
+    prim, plan = job.prim, job.plan
+    count = prim.vertex_count
+    current = prim.attribute(plan.channel) if plan.channel in job.ours else None
+    painted = "a" in str((_painted(prim, plan.channel) or {}).get("components", ""))
+    for values, known in ((current, True), (job.previous, painted)):
+        if known and values is not None and values.reshape(count, -1).shape[1] == 4:
+            return values.reshape(count, -1)[:, 3].astype(np.float64)
+    if plan.default_width is not None:
+        return np.full(count, plan.default_width)
+    if job.previous is not None and job.previous.reshape(count, -1).shape[1] == 4:
+        return job.previous.reshape(count, -1)[:, 3].astype(np.float64)
+    return np.ones(count)
+
+
+def _tangent_frame(job: _Job) -> None:
+    """The frame tangent-space outline normals are stored in: the file's TANGENT, else tangents generated
+    MikkTSpace-style from the normal texture's TEXCOORD (TEXCOORD_0 without one), else, without a usable TEXCOORD,
+    the orthonormal basis of the normal alone (:func:`toonprep.geometry.tangents.basis_tangents`)."""
+    prim, view = job.prim, job.view
+    if "TANGENT" in view:
+        job.tangents = prim.doc.read_accessor(view["TANGENT"]).astype(np.float64)
+        job.tangent_frame = "TANGENT"
+        require(job.tangents.shape == (prim.vertex_count, 4), f"{prim.label}: TANGENT is not a VEC4")
+        no_frame = int((np.linalg.norm(np.cross(_unit(job.normals.astype(np.float64)),
+                                                _unit(job.tangents[:, :3])), axis=1) < 1e-6).sum())
+        if no_frame:
+            job.notes.append(f"{no_frame} vertices have a TANGENT along NORMAL (or zero): no tangent frame, "
+                             f"so shaders cannot decode their outline normal (stored for a substitute frame)")
+        return
+    texture = _normal_texture(prim)
+    uv = f"TEXCOORD_{(texture or {}).get('texCoord', 0)}"
+    if uv in view and uv != job.plan.channel:
+        job.tangents = _generate_tangents(prim, job.normals, uv)
+        job.tangent_frame = uv
+        return
+    job.tangents = basis_tangents(job.normals).astype(np.float64)
+    job.tangent_frame = "NORMAL"
+    why = f"{uv} is the target" if uv in view else f"no {uv}"
+    job.notes.append(f"TANGENT generated from NORMAL alone ({why}: orthonormal basis of Duff et al. 2017)"
+                     + ("; the normal texture has no UVs to follow" if texture else ""))
+
+
+_NORMAL_NOTES = {
+    True: "no NORMAL: wrote flat face normals (each vertex lies on faces of one direction), as glTF shades it",
+    False: "no NORMAL: wrote angle-weighted vertex normals (flat shading, glTF's default, would need split "
+    "vertices here)",
+}
 
 
 def missing_normals(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, str]:
@@ -275,20 +485,26 @@ def missing_normals(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.nd
     of one direction (a fully split mesh, as exporters write flat-shaded models); otherwise flat shading would need
     split vertices, and the corner-angle weighted vertex normals are used instead.
     """
+    normals, flat = _generated_normals(positions, triangles)
+    return normals, _NORMAL_NOTES[flat]
+
+
+def _generated_normals(positions: np.ndarray, triangles: np.ndarray, flat: bool | None = None) -> tuple[np.ndarray, bool]:
+    """(normals, whether they are flat) as :func:`missing_normals` chooses; ``flat`` forces the kind (morph
+    targets get the kind their base got)."""
     faces = face_normals(positions, triangles)
-    flat = np.zeros((len(positions), 3), np.float32)
-    flat[triangles.reshape(-1)] = np.repeat(faces, 3, axis=0)
-    agree = np.einsum("ij,ij->i", flat[triangles.reshape(-1)], np.repeat(faces, 3, axis=0)) > 1 - 1e-6
-    live = np.repeat(np.abs(faces).sum(axis=1) > 0, 3)
-    if np.all(agree | ~live):
+    corners = triangles.reshape(-1)
+    flat_normals = np.zeros((len(positions), 3), np.float32)
+    flat_normals[corners] = np.repeat(faces, 3, axis=0)
+    if flat is None:
+        agree = np.einsum("ij,ij->i", flat_normals[corners], np.repeat(faces, 3, axis=0)) > 1 - 1e-6
+        live = np.repeat(np.abs(faces).sum(axis=1) > 0, 3)
         used = np.zeros(len(positions), bool)
-        used[triangles.reshape(-1)[live]] = True
-        if used.all():
-            return flat, ("no NORMAL: wrote flat face normals (each vertex lies on faces of one direction), "
-                          "as glTF shades it")
-    smooth = vertex_normals(positions, triangles, "angle")
-    return smooth, ("no NORMAL: wrote angle-weighted vertex normals (flat shading, glTF's default, would need "
-                    "split vertices here)")
+        used[corners[live]] = True
+        flat = bool(np.all(agree | ~live) and used.all())
+    if flat:
+        return flat_normals, True
+    return vertex_normals(positions, triangles, "angle"), False
 
 
 def _record(prim: Primitive) -> dict[str, Any] | None:
@@ -446,18 +662,26 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------ storing
-def _store(
-    job: _Job, plan: Plan, options: Options, outline: np.ndarray, morphed: dict[int, np.ndarray], groups: int
-) -> dict[str, Any]:
-    prim = job.prim
+def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, np.ndarray], groups: int
+           ) -> dict[str, Any]:
+    prim, plan = job.prim, job.plan
+    view, targets = _restored(prim)
+    entries: dict[str, dict[str, Any]] = {RECORD: {}}
+    entries.update(_keep_original(prim, view, targets, plan.channel))  # the channel this bake replaces
+    owned = prim.toonprep_extras()
+    place = list(owned).index(RECORD) if RECORD in owned else len(owned)
+    _unbake(prim, prune=False)
     written = [plan.channel]
+    normal_deltas = 0
     if job.computed_normals:
         prim.set_attribute("NORMAL", job.normals)
         written.insert(0, "NORMAL")
-    if job.generate_tangents_from is not None:
+        normal_deltas = _write_normal_deltas(job)
+    if job.generates_tangents:
         prim.set_attribute("TANGENT", job.tangents.astype(np.float32))
         written.insert(0, "TANGENT")
-        job.notes.append(f"TANGENT generated from NORMAL and {job.generate_tangents_from} (MikkTSpace-style)")
+        if job.tangent_frame != "NORMAL":
+            job.notes.append(f"TANGENT generated from NORMAL and {job.tangent_frame} (MikkTSpace-style)")
     for name in job.fill:
         count = prim.vertex_count
         if name.startswith("COLOR_"):
@@ -467,25 +691,45 @@ def _store(
         written.insert(-1, name)
         kind = "white" if name.startswith("COLOR_") else "zero"
         job.notes.append(f"{name} added ({kind}): glTF needs contiguous {name.split('_')[0]} sets")
-    existing = prim.attribute(plan.channel) if plan.channel in prim.attributes else None
-    code = _encode(plan, job, outline, job.normals, job.tangents, existing)[0]
-    prim.remove_attribute(plan.channel)  # also drops the old channel's morph deltas
-    _set(prim, plan, code)
+    code = _encode(plan, job, outline, job.normals, job.tangents)[0]
+    for target in prim.json.get("targets", []):
+        target.pop(plan.channel, None)  # a replaced channel's deltas are kept in the record
+    _set(prim, plan, code)  # in the replaced channel's place among the attributes, else last
     stored = _decoded(plan, code)
     deltas = 0
     for t, shape in sorted(morphed.items()):
         normals_t, tangents_t = _morphed_frame(prim, t, job)
-        delta = _encode(plan, job, shape, normals_t, tangents_t, existing)[1] - stored
+        delta = _encode(plan, job, shape, normals_t, tangents_t)[1] - stored
         if plan.target == "color":
             delta[:, 3] = 0.0  # the width does not morph
         if np.abs(delta).max() > 0:
             prim.set_target_attribute(t, plan.channel, delta.astype(np.float32))
             deltas += 1
-    for stale in sorted(job.ours - set(written)):
-        prim.remove_attribute(stale)
-    record = {"channels": written, "space": plan.space, "encoding": plan.encoding, "scope": options.scope}
-    prim.toonprep_extras()[RECORD] = record
-    return _report_row(job, plan, outline, groups, deltas)
+    if len(entries) > 1:
+        job.notes.append(f"{plan.channel}'s previous data is kept in the file (restored when the bake is redone "
+                         f"elsewhere or removed)")
+    entries[RECORD] = {"channels": written, "space": plan.space, "encoding": plan.encoding, "scope": options.scope}
+    items = [(k, v) for k, v in owned.items() if k not in entries]
+    owned.clear()
+    owned.update(items[:place] + list(entries.items()) + items[place:])
+    return _report_row(job, outline, groups, deltas, normal_deltas)
+
+
+def _write_normal_deltas(job: _Job) -> int:
+    """NORMAL deltas for the NORMAL bake generated, one per morph target that moves positions: the generated
+    normals of the morphed shape (of the base's kind, flat or smooth) minus the base's. Returns how many."""
+    prim, written = job.prim, 0
+    positions, triangles = prim.positions, prim.triangles
+    for t in range(prim.target_count):
+        moved = prim.target_attribute(t, "POSITION")
+        if moved is None or not moved.any():
+            continue
+        shape, _ = _generated_normals(positions + moved, triangles, job.flat_normals)
+        delta = shape.astype(np.float32) - job.normals.astype(np.float32)
+        if np.abs(delta).max() > 0:
+            prim.set_target_attribute(t, "NORMAL", delta)
+            written += 1
+    return written
 
 
 def _generate_tangents(prim: Primitive, normals: np.ndarray, uv_name: str) -> np.ndarray:
@@ -500,7 +744,7 @@ def _morphed_frame(prim: Primitive, t: int, job: _Job) -> tuple[np.ndarray | Non
     d_normal = prim.target_attribute(t, "NORMAL")
     if normals is not None and d_normal is not None:
         normals = normals + d_normal
-    d_tangent = prim.target_attribute(t, "TANGENT") if job.generate_tangents_from is None else None
+    d_tangent = None if job.generates_tangents else prim.target_attribute(t, "TANGENT")
     if tangents is not None and d_tangent is not None:
         tangents = tangents.copy()
         tangents[:, :3] += d_tangent
@@ -508,8 +752,7 @@ def _morphed_frame(prim: Primitive, t: int, job: _Job) -> tuple[np.ndarray | Non
 
 
 def _encode(
-    plan: Plan, job: _Job, n: np.ndarray, normals: np.ndarray | None, tangents: np.ndarray | None,
-    existing: np.ndarray | None,
+    plan: Plan, job: _Job, n: np.ndarray, normals: np.ndarray | None, tangents: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(what the accessor stores, the exact value it stands for, as the accessor decodes) for normals ``n``."""
     local = to_tangent_space(n, normals, tangents).astype(np.float64) if plan.space == "tangent" else n
@@ -517,18 +760,12 @@ def _encode(
     if plan.target == "attribute":
         return local, local
     if plan.target == "tangent":
-        w = existing[:, 3:4] if existing is not None and existing.shape[1] == 4 else np.ones((count, 1))
+        before = job.previous
+        w = before[:, 3:4] if before is not None and before.ndim == 2 and before.shape[1] == 4 else np.ones((count, 1))
         value = np.concatenate([local, np.where(w < 0, -1.0, 1.0)], axis=1)
         return value, value[:, :3]
     if plan.target == "color":
-        if job.width is not None:
-            alpha = job.width
-        elif isinstance(plan.width, float):
-            alpha = np.full(count, plan.width)
-        elif existing is not None and existing.reshape(count, -1).shape[1] == 4:
-            alpha = existing.reshape(count, -1)[:, 3].astype(np.float64)
-        else:
-            alpha = np.ones(count)
+        alpha = job.width if job.width is not None else np.full(count, float(plan.width))
         rgba = np.concatenate([encode_unit_to_color(np.clip(local, -1.0, 1.0)), alpha[:, None]], axis=1)
         if plan.encoding == "float":
             return rgba, rgba
@@ -557,10 +794,12 @@ def _set(prim: Primitive, plan: Plan, code: np.ndarray) -> None:
         prim.set_attribute(plan.channel, code.astype(np.float32))
 
 
-def _report_row(job: _Job, plan: Plan, outline: np.ndarray, groups: int, deltas: int) -> dict[str, Any]:
+def _report_row(job: _Job, outline: np.ndarray, groups: int, deltas: int, normal_deltas: int) -> dict[str, Any]:
     """vertices, weld groups, vertices whose outline normal differs from the lighting normal by more than 0.01
-    degrees, the largest such angle, the channel written, morph-target deltas written, notes."""
-    prim = job.prim
+    degrees, the largest such angle, the channel written, morph-target deltas written (of the channel, and of a
+    generated NORMAL), the tangent frame (None in object space; "TANGENT": the file's; "TEXCOORD_k": generated
+    MikkTSpace-style; "NORMAL": generated from the normal alone), notes."""
+    prim, plan = job.prim, job.plan
     angle = _angle_degrees(job.normals, outline)
     changed = int((angle > _CHANGED_DEGREES).sum())
     largest = float(angle.max()) if angle.size else 0.0
@@ -574,6 +813,8 @@ def _report_row(job: _Job, plan: Plan, outline: np.ndarray, groups: int, deltas:
         "max_angle_deg": round(largest, 4),
         "channel": plan.channel,
         "morph_target_deltas": deltas,
+        "normal_morph_deltas": normal_deltas,
+        "tangent_frame": job.tangent_frame,
         "notes": job.notes,
     }
 
