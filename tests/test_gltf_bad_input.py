@@ -191,7 +191,7 @@ def test_write_is_atomic_when_interrupted(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(document.os, "replace", fail)
-    with pytest.raises(OSError):
+    with pytest.raises(document.ToonprepError, match="cannot write .*out.glb.*: disk full"):  # one line, exit 2
         meshes.cube_document().save(target)
     assert target.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == ["out.glb"]

@@ -21,6 +21,14 @@ def _images(doc: Document) -> list[bytes]:
     return [doc.image_bytes(i)[0] for i in range(len(doc.json.get("images", [])))]
 
 
+def _without_file_uris(gltf: dict) -> dict:
+    gltf = json.loads(json.dumps(gltf))
+    for item in gltf.get("buffers", []) + gltf.get("images", []):
+        if not item.get("uri", "data:").startswith("data:"):
+            item["uri"] = "FILE"
+    return gltf
+
+
 @pytest.mark.parametrize("path", corpus_params())
 def test_round_trip_without_edit_is_lossless(path, tmp_path):
     doc = load(path)
@@ -35,8 +43,14 @@ def test_round_trip_without_edit_is_lossless(path, tmp_path):
             written_json, written_bin = container.parse_glb(out.read_bytes())
             assert written_json == original_json
             assert written_bin == original_bin
-        else:
-            assert json.loads(out.read_text()) == json.loads(path.read_text())
+        else:  # the same JSON but for the URIs of external files, which are the output's own copies, byte-exact
+            written, original = json.loads(out.read_text()), json.loads(path.read_text())
+            assert _without_file_uris(written) == _without_file_uris(original)
+            for key in ("buffers", "images"):
+                for new, old in zip(written.get(key, []), original.get(key, []), strict=True):
+                    if not old.get("uri", "data:").startswith("data:"):
+                        assert new["uri"].startswith(out.stem)
+                        assert (out.parent / new["uri"]).read_bytes() == (path.parent / old["uri"]).read_bytes()
     for a, b in zip(_accessor_values(doc), _accessor_values(again), strict=True):
         assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
     assert _images(doc) == _images(again)
@@ -69,6 +83,9 @@ def test_added_attribute_keeps_everything_else(path, tmp_path):
                 prim["attributes"].pop("_TEST_CHANNEL", None)
         for key in ("accessors", "bufferViews", "buffers"):
             gltf.pop(key, None)
+        for image in gltf.get("images", []):  # a .glb output embeds images (their bytes are compared above)
+            image.pop("uri", None)
+            image.pop("bufferView", None)
         return gltf
 
     assert strip(again.json) == strip(original.json)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import os
-import tempfile
+import urllib.parse
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,8 +24,10 @@ from .. import __version__
 from ..errors import ToonprepError
 from . import accessors as acc
 from . import container
+from .atomic import write_atomic, write_files_atomic  # noqa: F401  (write_atomic: re-exported)
 
 if TYPE_CHECKING:
+    from .encode_compressed import Compression
     from .primitives import Primitive
 
 OWNED = "toonprep"
@@ -56,6 +58,7 @@ class Document:
         self.base_dir = base_dir
         self.source = source
         self.allow_outside = False
+        self.from_glb = False  # read from a GLB (its data-URI images stay as they are in a GLB output)
         self.notes: list[str] = []  # things the user should hear about (decoded compression, ...)
         self._owned: dict[int, bytes] = {}
 
@@ -79,6 +82,7 @@ class Document:
             raise ToonprepError(f"{path.name} is not a glTF file (neither GLB magic nor JSON)")
         doc = cls(gltf, [], path.parent, path)
         doc.allow_outside = allow_outside
+        doc.from_glb = binary is not None or data[:4] == container.GLB_MAGIC
         doc._check_structure()
         doc._load_buffers(binary, limit=max(DEFAULT_SIZE_LIMIT, 4 * len(data)))
         doc._check_views_and_accessors(file_size=len(data))
@@ -470,109 +474,184 @@ class Document:
             del self.json["buffers"]
 
     # ----------------------------------------------------------------------------------------------- saving
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the document to ``path`` (.glb or .gltf by suffix) atomically: temp file, then rename.
+    def save(self, path: str | os.PathLike[str], compress: Compression | None = None) -> Path:
+        """Write the document to ``path`` (.glb or .gltf by suffix): every file it needs, or none (see
+        :func:`~toonprep.gltf.atomic.write_files_atomic`). A fault is a :class:`ToonprepError` naming the path.
+        ``compress`` writes meshes compressed (:mod:`toonprep.gltf.encode_compressed`)."""
+        path = Path(path)
+        write_files_atomic(self.output_files(path, compress))
+        return path
 
-        Files the .gltf references (external buffers, images) are copied when the output folder differs.
+    def output_files(self, path: str | os.PathLike[str], compress: Compression | None = None) -> dict[Path, bytes]:
+        """Every file that saving to ``path`` writes, ``{file: bytes}``, ``path`` itself last.
+
+        - ``.glb``: one self-contained file: every buffer in the BIN chunk, every image with a file URI (and, for a
+          document that was not read from a GLB, a data URI) embedded as a buffer view.
+        - ``.gltf``: external files are this output's own, named after it: ``<stem>.bin`` (``<stem>_<b>.bin`` for
+          buffer b > 0), ``<stem>.toonprep.bin`` for toonprep's data, ``<stem>_img<i>.<ext>`` for images; data URIs
+          stay embedded. Saving over the document's own source (in place) keeps the URIs of its external files and
+          leaves those files alone, bit for bit, unless toonprep changed their bytes.
+        - A file whose bytes would not change is not written. A needed name held by a file that is not this output's
+          own (one the existing ``path`` does not reference) is refused, as is a name that is a folder.
         """
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix not in (".glb", ".gltf"):
             raise ToonprepError(f"output must end in .glb or .gltf, not {path.name!r}")
+        if path.is_dir():
+            raise ToonprepError(f"output {str(path)!r} is a folder: give a file name ending in .glb or .gltf")
+        if compress is not None:
+            from .encode_compressed import compressed_files
+
+            return compressed_files(self, path, compress)
+        if suffix == ".glb":
+            return {path: self.to_glb()}
         self.collect_garbage()
-        files = self._assemble(path, binary_container=suffix == ".glb")
-        for target, data in files.items():
-            write_atomic(target, data)
-        return path
+        gltf, buffers, owned_buffer = self._layout(binary_container=False)
+        files = self._external_files(gltf, buffers, owned_buffer, path)
+        _check_ownership(path, files)
+        files = {target: data for target, data in files.items() if not _holds(target, data)}
+        files[path] = container.dump_json(gltf, indent=2) + b"\n"
+        return files
 
     def to_glb(self) -> bytes:
         """The document as GLB bytes (what :meth:`save` writes for a .glb path)."""
         self.collect_garbage()
-        gltf, binary, _ = self._layout(binary_container=True, stem="out")
-        return container.build_glb(gltf, binary)
+        gltf, buffers, _ = self._layout(binary_container=True)
+        return container.build_glb(gltf, buffers[0] if gltf.get("buffers") else None)
 
-    def _assemble(self, path: Path, binary_container: bool) -> dict[Path, bytes]:
-        gltf, binary, extra = self._layout(binary_container, path.stem)
-        files: dict[Path, bytes] = {}
-        for uri, data in extra.items():
-            files[path.parent / uri] = data
-        self._copy_referenced_files(gltf, path.parent, files)
-        files[path] = (
-            container.build_glb(gltf, binary) if binary_container else container.dump_json(gltf, indent=2) + b"\n"
-        )
-        return files
+    def _layout(self, binary_container: bool) -> tuple[dict[str, Any], list[bytes], int | None]:
+        """The JSON to write and each of its buffers' bytes, owned views placed; returns (json, buffers, the
+        index of the buffer holding the owned views or None).
 
-    def _layout(self, binary_container: bool, stem: str) -> tuple[dict[str, Any], bytes | None, dict[str, bytes]]:
-        """Place owned views in buffers; returns (json, GLB BIN bytes or None, new external files by uri)."""
+        GLB: buffers merged into buffer 0 (the BIN chunk) when any has a URI, then images with a URI embedded, then
+        the owned views appended. .gltf: owned views go in a buffer of their own, so original buffers keep their
+        bytes; URIs are set by :meth:`_external_files`.
+        """
         gltf = copy.deepcopy(self.json)
         buffers = list(self.buffers)
-        extra: dict[str, bytes] = {}
         views = gltf.get("bufferViews", [])
         buffer_json = gltf.get("buffers", [])
-        if binary_container and buffer_json and "uri" in buffer_json[0]:
+        if binary_container and (len(buffer_json) > 1 or (buffer_json and "uri" in buffer_json[0])):
             buffers, buffer_json = _merge_buffers(buffers, buffer_json, views)
             gltf["buffers"] = buffer_json
-        if self._owned:
-            if binary_container:
-                host = 0
-                if not buffer_json:
-                    buffer_json.append({"byteLength": 0})
-                    gltf["buffers"] = buffer_json
-                    buffers.append(b"")
-            else:
-                host = len(buffer_json)
-                buffer_json.append({"byteLength": 0, "name": OWNED})
-                gltf["buffers"] = buffer_json
+        if binary_container:
+            self._embed_images(gltf, buffers)
+            buffer_json = gltf.get("buffers", [])
+        if not self._owned:
+            return gltf, buffers, None
+        if binary_container:
+            host = 0
+            if not buffer_json:
+                buffer_json.append({"byteLength": 0})
                 buffers.append(b"")
-            chunks = [buffers[host]]
-            end = len(buffers[host])
-            for index in sorted(self._owned):
-                data = self._owned[index]
+        else:
+            host = len(buffer_json)
+            buffer_json.append({"byteLength": 0, "name": OWNED})
+            buffers.append(b"")
+        gltf["buffers"] = buffer_json
+        buffers[host], buffer_json[host]["byteLength"] = self._append_owned(buffers[host], host, views)
+        return gltf, buffers, host
+
+    def _append_owned(self, data: bytes, host: int, views: list[dict[str, Any]]) -> tuple[bytes, int]:
+        """``data`` followed by every owned view (4-byte aligned), ``views`` placed in buffer ``host``."""
+        chunks = [data]
+        end = len(data)
+        for index in sorted(self._owned):
+            owned = self._owned[index]
+            pad = -end % 4
+            chunks.append(b"\0" * pad)
+            end += pad
+            views[index] = _placed_view(views[index], host, end, len(owned))
+            chunks.append(owned)
+            end += len(owned)
+        return b"".join(chunks), end
+
+    def _embed_images(self, gltf: dict[str, Any], buffers: list[bytes]) -> None:
+        """For a GLB: images with a URI become buffer views at the end of buffer 0 (before owned data)."""
+        images = gltf.get("images", [])
+        todo = [
+            i
+            for i, image in enumerate(images)
+            if isinstance(image.get("uri"), str) and not (image["uri"].startswith("data:") and self.from_glb)
+        ]
+        if not todo:
+            return
+        buffer_json = gltf.setdefault("buffers", [])
+        if not buffer_json:
+            buffer_json.append({"byteLength": 0})
+            buffers.append(b"")
+        views = gltf.setdefault("bufferViews", [])
+        chunks, end, placed = [buffers[0]], len(buffers[0]), {}
+        for i in todo:
+            image = images[i]
+            uri = image.pop("uri")
+            if uri not in placed:
+                data, mime = self.image_bytes(i)
                 pad = -end % 4
                 chunks.append(b"\0" * pad)
                 end += pad
-                views[index] = _placed_view(views[index], host, end, len(data))
+                view = {"buffer": 0, "byteLength": len(data)}
+                if end:
+                    view["byteOffset"] = end
+                views.append(view)
                 chunks.append(data)
                 end += len(data)
-            buffers[host] = b"".join(chunks)
-            buffer_json[host]["byteLength"] = end
-            if not binary_container:
-                embedded = all(str(b.get("uri", "")).startswith("data:") for b in buffer_json[:host])
-                buffer_json[host]["uri"] = (
-                    container.encode_data_uri(buffers[host]) if embedded and host else f"{stem}.toonprep.bin"
-                )
-        binary = None
-        if binary_container:
-            if buffer_json:
-                binary = buffers[0]
+                placed[uri] = (len(views) - 1, image_mime(data) or image.get("mimeType") or mime)
+            image["bufferView"], mime_type = placed[uri]
+            if mime_type is None:
+                raise ToonprepError(f"image {i} ({uri[:60]!r}) is of an unknown type: a GLB needs its mimeType")
+            image["mimeType"] = mime_type
+        buffers[0] = b"".join(chunks)
+        buffer_json[0]["byteLength"] = end
+
+    def _external_files(
+        self, gltf: dict[str, Any], buffers: list[bytes], owned_buffer: int | None, path: Path
+    ) -> dict[Path, bytes]:
+        """Set the URIs of a .gltf output's buffers and images (see :meth:`output_files`); returns the files."""
+        in_place = self.source is not None and path.resolve() == self.source.resolve()
+        stem, folder = path.stem, path.parent
+        kept = set()  # files of the source an in-place save leaves as they are
+        plan: list[tuple[list[dict[str, Any]], str, bytes]] = []  # (the items naming one file, its name, its bytes)
+        buffer_json = gltf.get("buffers", [])
         for b, buffer in enumerate(buffer_json):
             uri = buffer.get("uri")
-            if binary_container and b == 0:
+            wanted = f"{stem}.bin" if b == 0 else f"{stem}_{b}.bin"
+            if b == owned_buffer:
+                others = buffer_json[:b]
+                if others and all(str(o.get("uri", "")).startswith("data:") for o in others):
+                    buffer["uri"] = container.encode_data_uri(buffers[b])
+                    continue
+                wanted = f"{stem}.toonprep.bin"
+            elif isinstance(uri, str) and uri.startswith("data:"):
                 continue
-            if uri is None:
-                buffer["uri"] = f"{stem}.bin" if b == 0 else f"{stem}_{b}.bin"
-                extra[buffer["uri"]] = buffers[b]
-            elif not uri.startswith("data:") and buffer.get("name") == OWNED:
-                extra[uri] = buffers[b]
-        return gltf, binary, extra
+            elif isinstance(uri, str) and in_place and _holds(self._source_file(uri), buffers[b]):
+                kept.add(self._source_file(uri))
+                continue
+            plan.append(([buffer], wanted, buffers[b]))
+        copied: dict[str, list[dict[str, Any]]] = {}  # image file -> the images that use it: one copy each
+        for i, image in enumerate(gltf.get("images", [])):
+            uri = image.get("uri")
+            if not isinstance(uri, str) or uri.startswith("data:"):
+                continue
+            if in_place:
+                kept.add(self._source_file(uri))
+            elif uri in copied:
+                copied[uri].append(image)
+            else:
+                copied[uri] = [image]
+                data = container.read_uri(uri, self.base_dir, self.allow_outside)
+                plan.append((copied[uri], f"{stem}_img{i}{_image_suffix(uri, data)}", data))
+        files: dict[Path, bytes] = {}
+        for users, wanted, data in plan:
+            name = _free_name(wanted, folder, kept | set(files))
+            for user in users:
+                user["uri"] = urllib.parse.quote(name)
+            files[folder / name] = data
+        return files
 
-    def _copy_referenced_files(self, gltf: dict[str, Any], out_dir: Path, files: dict[Path, bytes]) -> None:
-        """External buffers and images keep their URIs; copy them when writing to another folder."""
-        if out_dir.resolve() == self.base_dir.resolve():
-            return
-        original = {b.get("uri") for b in self.json.get("buffers", [])} | {
-            i.get("uri") for i in self.json.get("images", [])
-        }
-        for item in gltf.get("buffers", []) + gltf.get("images", []):
-            uri = item.get("uri")
-            if isinstance(uri, str) and not uri.startswith("data:") and uri in original:
-                source = container.resolve_uri(uri, self.base_dir, self.allow_outside)
-                target = container.resolve_uri(uri, out_dir, self.allow_outside)
-                if target not in files:
-                    try:
-                        files[target] = source.read_bytes()
-                    except OSError as err:
-                        raise ToonprepError(f"cannot copy {uri!r}: {err.strerror}") from None
+    def _source_file(self, uri: str) -> Path:
+        return container.resolve_uri(uri, self.base_dir, self.allow_outside)
 
 
 def load(path: str | os.PathLike[str], *, allow_outside: bool = False) -> Document:
@@ -585,21 +664,82 @@ def load(path: str | os.PathLike[str], *, allow_outside: bool = False) -> Docume
     return Document.load(path, allow_outside=allow_outside)
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+def _check_ownership(path: Path, files: dict[Path, bytes]) -> None:
+    """Refuse to replace a file that is not this output's own: ours are the files the existing ``path`` references."""
+    clashes = [target for target in files if target.exists()]
+    if not clashes:
+        return
+    ours = _referenced_files(path)
+    for target in clashes:
+        if target.is_dir():
+            raise ToonprepError(f"cannot write {str(target)!r} for {path.name}: it is a folder")
+        if target.resolve() not in ours:
+            raise ToonprepError(
+                f"cannot write {str(target)!r} for {path.name}: that file exists and is not {path.name}'s own "
+                "(the existing output does not reference it); move it away or choose another output name"
+            )
+
+
+def _referenced_files(path: Path) -> set[Path]:
+    """The external files (buffers, images) the .gltf at ``path`` references, resolved; empty when unreadable."""
     try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs get the usual permissions
-        os.replace(temp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(temp)
-        raise
+        gltf = container.parse_json(path.read_bytes())
+    except (OSError, ToonprepError):
+        return set()
+    found = set()
+    for item in list(gltf.get("buffers", [])) + list(gltf.get("images", [])):
+        uri = item.get("uri") if isinstance(item, dict) else None
+        if isinstance(uri, str) and not uri.startswith("data:"):
+            with contextlib.suppress(ToonprepError, OSError, ValueError):
+                found.add(container.resolve_uri(uri, path.parent))
+    return found
+
+
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether the file at ``path`` exists with exactly these bytes (size compared first)."""
+    try:
+        return path.stat().st_size == len(data) and path.read_bytes() == data
+    except OSError:
+        return False
+
+
+def _free_name(wanted: str, folder: Path, taken: set[Path]) -> str:
+    """``wanted``, or ``<name>_2<suffix>``, ... when this output already uses that file for something else."""
+    base, dot, ext = wanted.rpartition(".")
+    name, n = wanted, 1
+    while (folder / name) in taken:
+        n += 1
+        name = f"{base}_{n}{dot}{ext}"
+    return name
+
+
+_IMAGE_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", "image/png"),
+    (b"\xff\xd8\xff", "image/jpeg"),
+    (b"\xabKTX 20\xbb\r\n\x1a\n", "image/ktx2"),
+)
+_IMAGE_SUFFIX = {"image/png": ".png", "image/jpeg": ".jpg", "image/ktx2": ".ktx2", "image/webp": ".webp",
+                 "image/avif": ".avif"}
+
+
+def image_mime(data: bytes) -> str | None:
+    """The mime type of encoded image bytes by their signature (PNG, JPEG, KTX2, WebP, AVIF), or None."""
+    for magic, mime in _IMAGE_MAGIC:
+        if data.startswith(magic):
+            return mime
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+        return "image/webp"
+    if data[4:12] in (b"ftypavif", b"ftypavis"):
+        return "image/avif"
+    return None
+
+
+def _image_suffix(uri: str, data: bytes) -> str:
+    """The file suffix for a copied image: the one its URI has, else the one its bytes say."""
+    suffix = Path(urllib.parse.unquote(urllib.parse.urlsplit(uri).path)).suffix
+    if suffix and len(suffix) <= 6 and suffix[1:].isalnum():
+        return suffix
+    return _IMAGE_SUFFIX.get(image_mime(data) or "", "")
 
 
 def _placed_view(view: dict[str, Any], buffer: int, offset: int, length: int) -> dict[str, Any]:

@@ -1,0 +1,138 @@
+"""All-or-nothing file writes: every output of toonprep goes through :func:`write_files_atomic`.
+
+Contract: the files are either all in place with their new bytes, or none is changed and nothing is left behind.
+
+1. Every file is first written to a temporary file beside its target (``.<name>.<random>.tmp``) and flushed to disk
+   (``fsync``), so a full disk or a quota shows up here, while nothing visible has changed.
+2. Only then are the temporary files renamed onto their targets, in the order given (give the file that references
+   the others last: a reader never sees a .gltf whose .bin is not there yet). An existing target is first hard-linked
+   to a backup name, so that if a later rename fails the earlier ones are undone.
+3. On any failure every temporary file, backup and folder this call created is removed, and the fault becomes one
+   :class:`~toonprep.errors.ToonprepError` naming the path and the reason (``cannot write 'out/a.glb': No space left
+   on device``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+
+from ..errors import ToonprepError
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    write_files_atomic({Path(path): data})
+
+
+def write_files_atomic(files: Mapping[Path, bytes]) -> None:
+    """Write every ``{path: bytes}`` of ``files`` or none of them (see the module docstring); renamed in order."""
+    targets = [Path(p) for p in files]
+    for target in targets:
+        if target.is_dir():
+            raise ToonprepError(f"cannot write {str(target)!r}: it is a folder")
+    created: list[Path] = []
+    temps: dict[Path, str] = {}
+    backups: dict[Path, str] = {}
+    replaced: list[Path] = []
+    current = targets[0] if targets else Path()
+    try:
+        for target, data in zip(targets, files.values(), strict=True):
+            current = target
+            created += _make_folder(target.parent)
+            temps[target] = _write_temp(target, data)
+        for target in targets:
+            current = target
+            backup = _backup(target) if len(targets) > 1 and target.exists() else None
+            if backup is not None:
+                backups[target] = backup
+            os.replace(temps[target], target)
+            del temps[target]
+            replaced.append(target)
+    except OSError as err:
+        _undo(replaced, backups)
+        _remove(temps.values(), created)
+        reason = err.strerror or str(err)
+        raise ToonprepError(f"cannot write {str(current)!r}: {reason}") from None
+    except BaseException:
+        _undo(replaced, backups)
+        _remove(temps.values(), created)
+        raise
+    _remove(backups.values(), [])
+
+
+def _make_folder(folder: Path) -> list[Path]:
+    """Create ``folder`` and its missing parents; returns the folders created, deepest first."""
+    missing = []
+    while not folder.exists():
+        missing.append(folder)
+        if folder.parent == folder:
+            break
+        folder = folder.parent
+    for item in reversed(missing):
+        try:
+            item.mkdir()
+        except FileExistsError:
+            pass
+        except OSError:
+            _remove([], [m for m in missing if m.exists()])
+            raise
+    return missing
+
+
+def _write_temp(target: Path, data: bytes) -> str:
+    handle, temp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs get the usual permissions
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(temp)
+        raise
+    return temp
+
+
+def _backup(target: Path) -> str | None:
+    """A hard link to the current ``target`` under a new name (its old bytes, should a later rename fail).
+
+    ``None`` where the file system refuses hard links: that file then cannot be put back (the renames themselves
+    are each atomic, so it holds its complete new bytes).
+    """
+    for _ in range(100):
+        name = str(target.parent / f".{target.name}.{secrets.token_hex(4)}.old")
+        try:
+            os.link(target, name)
+            return name
+        except FileExistsError:
+            continue
+        except OSError:
+            return None
+    return None
+
+
+def _undo(replaced: list[Path], backups: dict[Path, str]) -> None:
+    """Put back what the renames so far replaced: the backed-up old file, or no file where there was none."""
+    for target in reversed(replaced):
+        with contextlib.suppress(OSError):
+            if target in backups:
+                os.replace(backups.pop(target), target)
+            else:
+                os.unlink(target)
+
+
+def _remove(paths, folders: list[Path]) -> None:
+    for path in list(paths):
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+    for folder in folders:  # deepest first
+        with contextlib.suppress(OSError):
+            folder.rmdir()
