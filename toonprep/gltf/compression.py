@@ -1,7 +1,8 @@
 """Decoding compressed glTF input on load: KHR_draco_mesh_compression (DracoPy), EXT_meshopt_compression (meshopt).
 
 Decoded data goes into new owned buffer views, the extension is removed from the file, and a note tells the user
-that the output is uncompressed (compression belongs at the end of a pipeline, e.g. gltfpack).
+that the output is uncompressed unless the command is given ``--compress`` (see docs/compression.md for which
+downstream tools keep which toon channel).
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ if TYPE_CHECKING:
 
 DRACO = "KHR_draco_mesh_compression"
 MESHOPT = "EXT_meshopt_compression"
+RECOMPRESS = (
+    "the output is uncompressed unless you pass --compress meshopt|draco, which keeps every toon channel "
+    "(docs/compression.md: which downstream tools keep which channel)"
+)
 
 
 def decode_compression(doc: Document) -> None:
@@ -67,7 +72,7 @@ def _decode_draco(doc: Document) -> None:
             _strip(prim, DRACO)
     _remove_unreferenced(doc, draco_views)
     doc.drop_extension(DRACO)
-    doc.notes.append(f"decoded {DRACO}: the output is uncompressed (recompress at the end, e.g. with gltfpack)")
+    doc.notes.append(f"decoded {DRACO}: {RECOMPRESS}")
 
 
 def _fill(
@@ -135,7 +140,7 @@ def _decode_meshopt(doc: Document) -> None:
     for b in reversed(fallbacks):
         doc._remove_buffer(b)
     doc.drop_extension(MESHOPT)
-    doc.notes.append(f"decoded {MESHOPT}: the output is uncompressed (recompress at the end, e.g. with gltfpack)")
+    doc.notes.append(f"decoded {MESHOPT}: {RECOMPRESS}")
 
 
 def _remove_unreferenced(doc: Document, candidates: set[int]) -> None:

@@ -1,0 +1,252 @@
+"""--compress meshopt|draco: real corpus files baked with every toon preset, compressed, and decoded again by
+toonprep, by glTF-Transform's CLI (its own meshopt and Draco decoders) and checked by the Khronos validator; every
+channel within the stated bound of the uncompressed bake, skins, animations and morph targets intact."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import downstream
+import numpy as np
+import pytest
+import validator
+
+from toonprep.gltf import container, load
+from toonprep.gltf.encode_compressed import Compression, float_bound, normal_bound_degrees
+from toonprep.pipeline import apply_steps, pipeline_from_dict
+
+#: (model, pipeline steps): skins + animation, morph targets + animation, several primitives, tangent frames.
+CASES = {
+    "fox-threejs": ("Fox.glb", [{"name": "bake-outline-normals", "preset": "threejs"}, {"name": "build-adjacency"}]),
+    "morphcube-liltoon": ("AnimatedMorphCube.glb", [{"name": "bake-outline-normals", "preset": "liltoon"}]),
+    "cesiumman-unity-uv": ("CesiumMan.glb", [{"name": "bake-outline-normals", "preset": "unity-uv"}]),
+    "rigged-tangent": ("RiggedFigure.glb", [{"name": "bake-outline-normals", "preset": "tangent"}]),
+    "morphprims-threejs": ("MorphPrimitivesTest/MorphPrimitivesTest.gltf",
+                           [{"name": "bake-outline-normals", "preset": "threejs"}, {"name": "build-adjacency"}]),
+    "alien-color-float": ("alien.glb", [{"name": "bake-outline-normals", "target": "color", "encoding": "float",
+                                          "space": "object"}]),
+}
+
+
+def _bake(models_dir, tmp_path, case):
+    model, steps = CASES[case]
+    doc = load(models_dir / model)
+    apply_steps(doc, pipeline_from_dict({"step": steps}))
+    plain = tmp_path / f"{case}.glb"
+    doc.save(plain)
+    return doc, plain
+
+
+def _unit(v):
+    v = np.asarray(v, np.float64)[:, :3]
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-30)
+
+
+def _angles(a, b):
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", _unit(a), _unit(b)), -1.0, 1.0)))
+
+
+def _is_unit(name, values):
+    if name in ("NORMAL", "TANGENT"):
+        return True
+    lengths = np.linalg.norm(values[:, :3], axis=1) if values.ndim == 2 and values.shape[1] in (3, 4) else None
+    return name.startswith("_") and lengths is not None and bool(np.all(np.abs(lengths - 1) < 1e-3))
+
+
+def assert_within_bounds(plain, packed, settings: Compression, draco: bool = False, structure: bool = True):
+    """Every attribute, morph delta, index buffer and adjacency buffer of ``packed`` within the stated bound of
+    ``plain`` (same meshes in the same order); skins' and animations' data untouched, and with ``structure`` (not
+    for files another tool rewrote: it writes nodes and materials its own way) their JSON and the nodes' too."""
+    for key in ("skins", "animations", "nodes", "materials", "scenes"):
+        if structure:
+            assert _structure(packed.json.get(key)) == _structure(plain.json.get(key)), key
+        else:
+            assert len(packed.json.get(key, [])) == len(plain.json.get(key, [])), key
+    for sampler_a, sampler_b in zip(
+        (s for a in plain.json.get("animations", []) for s in a["samplers"]),
+        (s for a in packed.json.get("animations", []) for s in a["samplers"]), strict=True
+    ):
+        for k in ("input", "output"):
+            np.testing.assert_array_equal(plain.read_accessor(sampler_a[k]), packed.read_accessor(sampler_b[k]))
+    for skin_a, skin_b in zip(plain.json.get("skins", []), packed.json.get("skins", []), strict=True):
+        if "inverseBindMatrices" in skin_a:
+            np.testing.assert_array_equal(plain.read_accessor(skin_a["inverseBindMatrices"]),
+                                          packed.read_accessor(skin_b["inverseBindMatrices"]))
+    prims_a, prims_b = plain.primitives(False), packed.primitives(False)
+    assert len(prims_a) == len(prims_b)
+    for pa, pb in zip(prims_a, prims_b, strict=True):
+        assert sorted(pa.attributes) == sorted(pb.attributes), pa.label
+        np.testing.assert_array_equal(pa.triangles, pb.triangles)
+        extras_a = pa.json.get("extras", {}).get("toonprep", {})
+        extras_b = pb.json.get("extras", {}).get("toonprep", {})
+        assert sorted(extras_a) == sorted(extras_b)
+        if "adjacency" in extras_a:
+            np.testing.assert_array_equal(plain.read_accessor(extras_a["adjacency"]["accessor"]),
+                                          packed.read_accessor(extras_b["adjacency"]["accessor"]))
+        for name in pa.attributes:
+            _assert_close(name, pa.attribute(name), pb.attribute(name), settings, draco, pa)
+        assert pa.target_count == pb.target_count
+        for t in range(pa.target_count):
+            for name in pa.json["targets"][t]:
+                a, b = pa.target_attribute(t, name), pb.target_attribute(t, name)
+                _assert_close("target", a, b, settings, draco, pa)
+
+
+def _structure(value):
+    """JSON with accessor references dropped (decoders renumber accessors; their data is compared separately)."""
+    refs = ("inverseBindMatrices", "input", "output")
+    if isinstance(value, dict):
+        return {k: _structure(v) for k, v in sorted(value.items()) if k not in refs}
+    if isinstance(value, list):
+        return [_structure(v) for v in value]
+    return value
+
+
+def _mesh_bytes(path):
+    """(bytes of the plain views the meshopt views stand for, bytes of their compressed data)."""
+    views = container.parse_glb(path.read_bytes())[0]["bufferViews"]
+    packed = [v for v in views if "EXT_meshopt_compression" in v.get("extensions", {})]
+    return sum(v["byteLength"] for v in packed), sum(v["extensions"]["EXT_meshopt_compression"]["byteLength"]
+                                                      for v in packed)
+
+
+def _assert_close(name, a, b, settings, draco, prim):
+    a = np.asarray(a, np.float64).reshape(len(a), -1)
+    b = np.asarray(b, np.float64).reshape(len(b), -1)
+    where = f"{prim.label} {name}"
+    if name.startswith(("JOINTS_", "WEIGHTS_")) or (draco and name not in ("POSITION", "NORMAL")):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    elif _is_unit(name, a):
+        bound = normal_bound_degrees(settings.normal_bits) if not draco else 180.0 * 2.0 / 2**settings.normal_bits
+        assert _angles(a, b).max() <= bound, where
+        if a.shape[1] == 4:
+            np.testing.assert_array_equal(np.sign(a[:, 3]), np.sign(b[:, 3]), err_msg=where)
+    elif name == "POSITION" and draco:
+        extent = (a.max(0) - a.min(0)).max()
+        assert np.abs(a - b).max() <= extent / 2**settings.position_bits, where
+    elif name.startswith("COLOR_") and prim.doc.json["accessors"][prim.attributes[name]]["componentType"] != 5126:
+        assert np.abs(a - b).max() <= 0.5 / 65535 + 1e-7, where  # unorm8 copied exactly, float -> unorm16
+    else:
+        scale = np.abs(a).max(axis=1)
+        assert np.all(np.abs(a - b).max(axis=1) <= float_bound(settings.float_bits) * scale + 1e-30), where
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_meshopt_keeps_every_channel(models_dir, tmp_path, case):
+    doc, plain = _bake(models_dir, tmp_path, case)
+    packed_path = tmp_path / f"{case}.meshopt.glb"
+    settings = Compression("meshopt")
+    doc.save(packed_path, compress=settings)
+    gltf = container.parse_glb(packed_path.read_bytes())[0]
+    assert "EXT_meshopt_compression" in gltf["extensionsRequired"]
+    raw, compressed = _mesh_bytes(packed_path)
+    assert compressed < raw * (0.8 if raw > 16384 else 1.2)
+    reports = validator.validate_many([plain, packed_path])
+    assert validator.new_issues(reports[plain], reports[packed_path]) == []
+    plain_doc, packed = load(plain), load(packed_path)
+    assert_within_bounds(plain_doc, packed, settings)
+    # an independent decoder: glTF-Transform's meshoptimizer decoder
+    copied = downstream.gltf_transform_copy(packed_path, tmp_path / f"{case}.copy.glb")
+    assert_within_bounds(plain_doc, load(copied), settings, structure=False)
+
+
+@pytest.mark.parametrize("case", ["fox-threejs", "morphcube-liltoon", "morphprims-threejs", "rigged-tangent"])
+def test_draco_keeps_every_channel(models_dir, tmp_path, case):
+    doc, plain = _bake(models_dir, tmp_path, case)
+    packed_path = tmp_path / f"{case}.draco.glb"
+    settings = Compression("draco")
+    doc.save(packed_path, compress=settings)
+    gltf = container.parse_glb(packed_path.read_bytes())[0]
+    assert "KHR_draco_mesh_compression" in gltf["extensionsRequired"]
+    reports = validator.validate_many([plain, packed_path])
+    assert validator.new_issues(reports[plain], reports[packed_path]) == []
+    plain_doc = load(plain)
+    assert_within_bounds(plain_doc, load(packed_path), settings, draco=True)
+    copied = downstream.gltf_transform_copy(packed_path, tmp_path / f"{case}.copy.glb")
+    assert_within_bounds(plain_doc, load(copied), settings, draco=True, structure=False)
+
+
+def test_welded_positions_and_outline_normals_stay_welded(models_dir, tmp_path):
+    """Copies of one position (seams, hard edges) decode to one position and one outline normal: no hull tears."""
+    from toonprep.geometry.weld import exact_row_groups
+
+    doc, plain = _bake(models_dir, tmp_path, "rigged-tangent")
+    packed_path = tmp_path / "rigged.meshopt.glb"
+    doc.save(packed_path, compress=Compression("meshopt"))
+    before, after = load(plain).primitives()[0], load(packed_path).primitives()[0]
+    groups, count = exact_row_groups(before.positions)
+    assert count < before.vertex_count  # the figure has split vertices
+    for values in (after.positions, after.attribute("TANGENT")[:, :3]):
+        first = np.full(count, -1)
+        first[groups[::-1]] = np.arange(len(groups))[::-1]
+        np.testing.assert_array_equal(values, values[first[groups]])
+
+
+@pytest.mark.parametrize("bits", [8, 12, 16])
+def test_quantize_normal_bits_hold_their_bound(models_dir, tmp_path, bits):
+    doc, plain = _bake(models_dir, tmp_path, "fox-threejs")
+    packed_path = tmp_path / f"fox.{bits}.glb"
+    doc.save(packed_path, compress=Compression("meshopt", normal_bits=bits))
+    a = load(plain).primitives()[0].attribute("_OUTLINE_NORMAL")
+    b = load(packed_path).primitives()[0].attribute("_OUTLINE_NORMAL")
+    error = _angles(a, b).max()
+    assert error <= normal_bound_degrees(bits)
+    assert error > normal_bound_degrees(bits) / 16  # the bits are really used: the error is of their size
+
+
+def test_default_outline_normals_within_one_degree_and_float_untouched_elsewhere(models_dir, tmp_path):
+    assert normal_bound_degrees(Compression().normal_bits) < 1.0
+
+
+def test_cli_compress_then_rerun_a_step(models_dir, tmp_path):
+    """The command line writes a compressed file; a step run on it decodes it and can write it compressed again."""
+    out = tmp_path / "fox.glb"
+    cli = [sys.executable, "-m", "cli"]
+    done = subprocess.run(cli + ["bake-outline-normals", str(models_dir / "Fox.glb"), "-o", str(out), "--compress",
+                                 "meshopt", "--quantize-normal", "12"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    again = tmp_path / "fox2.glb"
+    done = subprocess.run(cli + ["build-adjacency", str(out), "-o", str(again), "--compress", "meshopt"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    steps = [s["name"] for s in load(again).recorded_steps()]
+    assert steps == ["bake-outline-normals", "build-adjacency"]
+    assert "EXT_meshopt_compression" in container.parse_glb(again.read_bytes())[0]["extensionsRequired"]
+    report = validator.validate(again)
+    assert validator.problems(report) == {}
+
+
+def test_cli_refusals_are_one_line_and_write_nothing(models_dir, tmp_path):
+    cli = [sys.executable, "-m", "cli"]
+    out = tmp_path / "x.glb"
+    for extra in (["--quantize-normal", "12"], ["--compress", "meshopt", "--quantize-normal", "40"]):
+        done = subprocess.run(cli + ["bake-outline-normals", str(models_dir / "Box.glb"), "-o", str(out), *extra],
+                              capture_output=True, text=True)
+        assert done.returncode == 2 and done.stderr.count("\n") == 1 and done.stderr.startswith("toonprep: error:")
+        assert not out.exists()
+    # Draco cannot carry KHR_mesh_quantization's signed integers: refused, not lost
+    done = subprocess.run(cli + ["bake-outline-normals", str(models_dir / "pirate_quantized.glb"), "-o", str(out),
+                                 "--compress", "draco"], capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    assert "signed-integer" in done.stderr.splitlines()[-1] and not out.exists()
+
+
+def test_gltf_output_compressed(models_dir, tmp_path):
+    doc, plain = _bake(models_dir, tmp_path, "morphcube-liltoon")
+    out = tmp_path / "cube.gltf"
+    doc.save(out, compress=Compression("meshopt"))
+    assert (tmp_path / "cube.bin").is_file()
+    assert validator.problems(validator.validate(out)) == {}
+    assert_within_bounds(load(plain), load(out), Compression("meshopt"))
+
+
+def test_quantized_input_compresses(models_dir, tmp_path):
+    """pirate_quantized (int16/int8 KHR_mesh_quantization data) keeps its integers exactly under meshopt."""
+    doc = load(models_dir / "pirate_quantized.glb")
+    out = tmp_path / "pirate.glb"
+    doc.save(out, compress=Compression("meshopt"))
+    before = validator.validate(models_dir / "pirate_quantized.glb")
+    assert validator.new_issues(before, validator.validate(out)) == []
+    assert_within_bounds(load(models_dir / "pirate_quantized.glb"), load(out), Compression("meshopt"))

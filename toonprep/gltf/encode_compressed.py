@@ -1,0 +1,451 @@
+"""Compressed output: EXT_meshopt_compression (with KHR_mesh_quantization) or KHR_draco_mesh_compression.
+
+:func:`compressed_files` takes the layout a plain save would write (one buffer, as for .glb) and compresses the
+vertex attributes, morph targets and index buffers of its meshes. Everything else (images, skins, animations,
+materials, extras, extensions) keeps its bytes. Every encoded block is decoded again before it is written, so what
+readers get is what the bounds below were checked against; an encoder that cannot carry something is refused with
+one line (:class:`ToonprepError`) instead of losing it.
+
+meshopt (:data:`MESHOPT`), per accessor, by what it holds:
+
+* unit vectors (NORMAL, TANGENT, and ``_`` attributes whose every row has length 1, e.g. ``_OUTLINE_NORMAL``): the
+  octahedral filter at ``normal_bits`` (int8 storage up to 8 bits, int16 above, normalized; KHR_mesh_quantization);
+  TANGENT.w keeps its sign. Bound: at most :func:`normal_bound_degrees` (``360° / 2^bits``; 0.35° at the default
+  10 bits) between the decoded and the original direction.
+* other floats (POSITION, TEXCOORD_n, morph-target deltas, other ``_`` attributes): the exponential filter
+  (float32 stays float32) with ``float_bits`` mantissa bits and one exponent per vector. Bound: each component
+  within ``2^(1 - bits)`` times the largest component magnitude of its vector (3.1e-5 at the default 16 bits).
+  Equal vectors stay bit-identical, so positions welded in the input (an outline hull) stay welded.
+* float COLOR_n in [0, 1]: unsigned short normalized (within 1/131070).
+* integers (JOINTS, unorm8 colours, quantized input) and WEIGHTS_n: exact.
+* indices (and toonprep's adjacency buffers): exact; the triangle codec where it gives back the same order.
+
+Draco (:data:`DRACO`), per triangle-list primitive, vertex order and triangles preserved (so morph targets, which
+stay plain accessors, and adjacency buffers keep matching): POSITION quantized to ``position_bits`` over its
+bounding cube (within ``extent / 2^bits``), NORMAL at ``normal_bits`` (Draco's octahedral quantization), every
+other attribute as a lossless generic attribute. Refused: signed-integer attributes (DracoPy cannot store them),
+an attribute accessor shared by two primitives, and any primitive whose decoded data differs from what was encoded.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import ToonprepError
+from . import accessors as acc
+from . import container
+
+if TYPE_CHECKING:
+    from .document import Document
+
+MESHOPT = "EXT_meshopt_compression"
+DRACO = "KHR_draco_mesh_compression"
+QUANTIZATION = "KHR_mesh_quantization"
+METHODS = ("meshopt", "draco")
+_FLOAT = 5126
+_UNIT_TOLERANCE = 1e-3  # a custom attribute is a unit vector when every row's length is within this of 1
+
+
+@dataclass(frozen=True)
+class Compression:
+    """What ``--compress`` asks for. ``method``: ``meshopt`` or ``draco``. ``normal_bits``: unit-vector bits (meshopt
+    octahedral filter 2-16, Draco 1-30; default 10). ``float_bits``: meshopt exponential-filter mantissa bits (1-24,
+    default 16). ``position_bits``: Draco POSITION quantization (1-30, default 16)."""
+
+    method: str = "meshopt"
+    normal_bits: int = 10
+    float_bits: int = 16
+    position_bits: int = 16
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ToonprepError(f"compression must be one of {', '.join(METHODS)}, not {self.method!r}")
+        low, high = (2, 16) if self.method == "meshopt" else (1, 30)
+        if not (isinstance(self.normal_bits, int) and low <= self.normal_bits <= high):
+            raise ToonprepError(f"--quantize-normal for {self.method} must be {low} to {high} bits")
+        if not 1 <= self.float_bits <= 24 or not 1 <= self.position_bits <= 30:
+            raise ToonprepError("float bits must be 1 to 24 and position bits 1 to 30")
+
+
+def normal_bound_degrees(bits: int) -> float:
+    """The stated bound on the angle between a unit vector and its meshopt octahedral encoding at ``bits``."""
+    return 360.0 / 2.0**bits
+
+
+def float_bound(bits: int) -> float:
+    """The stated bound of the exponential filter: error / largest |component| of the vector."""
+    return 2.0 ** (1 - bits)
+
+
+def compressed_files(doc: Document, path: Path, settings: Compression) -> dict[Path, bytes]:
+    """The files saving ``doc`` to ``path`` with compression writes, ``path`` last: a self-contained .glb, or a
+    .gltf with one ``<stem>.bin`` (images embedded in it, as in the .glb)."""
+    gltf, binary = container.parse_glb(doc.to_glb())
+    gltf, binary = compress_layout(gltf, binary or b"", settings)
+    if path.suffix.lower() == ".glb":
+        return {path: container.build_glb(gltf, binary)}
+    gltf["buffers"][0]["uri"] = f"{path.stem}.bin"
+    return {path.parent / f"{path.stem}.bin": binary, path: container.dump_json(gltf, indent=2) + b"\n"}
+
+
+def compress_layout(gltf: dict[str, Any], binary: bytes, settings: Compression) -> tuple[dict[str, Any], bytes]:
+    """Compress the meshes of a one-buffer layout (``gltf`` names buffer 0 = ``binary``); returns new json and bytes."""
+    gltf = copy.deepcopy(gltf)
+    if not gltf.get("meshes"):
+        return gltf, binary
+    layout = _Layout(gltf, binary)
+    if settings.method == "meshopt":
+        _encode_meshopt(layout, settings)
+    else:
+        _encode_draco(layout, settings)
+    return layout.finish()
+
+
+# ------------------------------------------------------------------------------------------------ the layout
+class _Layout:
+    """The JSON and the one buffer being rewritten: compressed blocks go first, kept views follow unchanged."""
+
+    def __init__(self, gltf: dict[str, Any], binary: bytes):
+        self.gltf, self.binary = gltf, binary
+        self.blocks: list[bytes] = []  # compressed bytes, in order, for buffer 0
+        self.block_views: list[tuple[dict[str, Any], int]] = []  # (view or draco extension, block number)
+        self.fallback = 0  # bytes of the meshopt fallback buffer
+        self.used: set[str] = set()
+
+    def view(self, index: int) -> memoryview:
+        view = self.gltf["bufferViews"][index]
+        if view.get("buffer", 0) != 0:
+            raise ToonprepError(f"bufferView {index} is not in the file's one buffer: cannot compress")
+        start = view.get("byteOffset", 0)
+        return memoryview(self.binary)[start : start + view["byteLength"]]
+
+    def raw(self, index: int) -> np.ndarray:
+        """Accessor ``index`` as stored (integers stay integers, nothing normalized)."""
+        accessor = self.gltf["accessors"][index]
+        layout = acc.layout_of(accessor)
+        stride = self.gltf["bufferViews"][accessor["bufferView"]].get("byteStride") or layout.element_bytes
+        return acc.read_elements(
+            self.view(accessor["bufferView"]), accessor.get("byteOffset", 0), accessor["count"], stride, layout
+        )
+
+    def add_block(self, data: bytes, holder: dict[str, Any]) -> None:
+        self.block_views.append((holder, len(self.blocks)))
+        self.blocks.append(data)
+
+    def finish(self) -> tuple[dict[str, Any], bytes]:
+        """Drop views nothing uses any more, place blocks then kept views in buffer 0, add the fallback buffer."""
+        from .document import _view_refs, index_compaction
+
+        gltf = self.gltf
+        views = gltf.get("bufferViews", [])
+        used = {value for _, _, value in _view_refs(gltf)} | {
+            i for i, v in enumerate(views) if MESHOPT in v.get("extensions", {})
+        }
+        dead = set(range(len(views))) - used
+        mapping = index_compaction(len(views), dead)
+        for holder, key, value in list(_view_refs(gltf)):
+            holder[key] = mapping[value]
+        kept = [(i, v) for i, v in enumerate(views) if i not in dead]
+        parts: list[bytes] = []
+        end = 0
+        starts = []
+        for data in self.blocks:
+            pad = -end % 4
+            parts.append(b"\0" * pad)
+            starts.append(end + pad)
+            parts.append(data)
+            end += pad + len(data)
+        placed = {id(holder) for holder, _ in self.block_views}
+        for holder, block in self.block_views:
+            holder["byteOffset"] = starts[block]
+        for _, view in kept:
+            if MESHOPT in view.get("extensions", {}) or id(view) in placed:
+                continue
+            old = view.get("byteOffset", 0)
+            pad = (old % 4 - end) % 4  # keep each view's alignment phase
+            parts.append(b"\0" * pad)
+            parts.append(self.binary[old : old + view["byteLength"]])
+            end += pad
+            view["byteOffset"] = end
+            end += view["byteLength"]
+            if view["byteOffset"] == 0:
+                del view["byteOffset"]
+        new_views = [v for _, v in kept]
+        if new_views:
+            gltf["bufferViews"] = new_views
+        elif "bufferViews" in gltf:
+            del gltf["bufferViews"]
+        binary = b"".join(parts)
+        buffers = [{"byteLength": len(binary)}]
+        if self.fallback:
+            buffers.append({"byteLength": self.fallback, "extensions": {MESHOPT: {"fallback": True}}})
+        gltf["buffers"] = buffers
+        for name in sorted(self.used):
+            for key in ("extensionsUsed", "extensionsRequired"):
+                names = gltf.setdefault(key, [])
+                if name not in names:
+                    names.append(name)
+        return gltf, binary
+
+
+def _mesh_roles(gltf: dict[str, Any]) -> dict[int, str]:
+    """Accessor -> role (attribute name, ``target``, ``triangles`` or ``indices``) for accessors only meshes use.
+
+    Accessors that skins, animations or instancing also read, sparse ones, ones without a bufferView, and ones used
+    in two different roles are left out (they keep their bytes).
+    """
+    roles: dict[int, str] = {}
+    conflict: set[int] = set()
+
+    def put(index: Any, role: str) -> None:
+        if isinstance(index, int):
+            if roles.setdefault(index, role) != role:
+                conflict.add(index)
+
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            for name, index in prim.get("attributes", {}).items():
+                put(index, name)
+            put(prim.get("indices"), "triangles" if prim.get("mode", 4) == 4 else "indices")
+            for target in prim.get("targets", []):
+                for index in target.values():
+                    put(index, "target")
+            extras = prim.get("extras")
+            if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
+                for entry in extras["toonprep"].values():
+                    if isinstance(entry, dict) and isinstance(entry.get("accessor"), int):
+                        put(entry["accessor"], "indices")
+    others = {a for skin in gltf.get("skins", []) for a in [skin.get("inverseBindMatrices")]}
+    others |= {s.get(k) for a in gltf.get("animations", []) for s in a.get("samplers", []) for k in ("input", "output")}
+    for node in gltf.get("nodes", []):
+        others |= set(node.get("extensions", {}).get("EXT_mesh_gpu_instancing", {}).get("attributes", {}).values())
+    accessors = gltf.get("accessors", [])
+    return {
+        i: role
+        for i, role in roles.items()
+        if i not in conflict
+        and i not in others
+        and "sparse" not in accessors[i]
+        and isinstance(accessors[i].get("bufferView"), int)
+        and accessors[i]["count"] > 0
+        and (role not in ("triangles", "indices") or accessors[i]["type"] == "SCALAR")
+    }
+
+
+# ------------------------------------------------------------------------------------------------ meshopt
+def _encode_meshopt(layout: _Layout, settings: Compression) -> None:
+    try:
+        import meshopt
+    except ImportError:
+        raise ToonprepError("--compress meshopt needs the meshopt package (pip install meshopt)") from None
+    gltf = layout.gltf
+    for index, role in sorted(_mesh_roles(gltf).items()):
+        accessor = gltf["accessors"][index]
+        values = layout.raw(index)
+        if role in ("triangles", "indices"):
+            data, size, mode, stored = _meshopt_indices(meshopt, values, role == "triangles")
+            component = 5123 if size == 2 else 5125
+            filter_name, normalized, stride = "NONE", False, None
+        else:
+            encoded = _meshopt_attribute(meshopt, accessor, role, values, settings)
+            stored, component, normalized, filter_name = encoded
+            stride = stored.shape[1]
+            data = meshopt.encode_gltf_buffer(stored, "ATTRIBUTES")
+            mode, size = "ATTRIBUTES", stride
+            decoded = meshopt.decode_gltf_buffer(data, len(stored), stride, "ATTRIBUTES", filter_name)
+            if filter_name == "NONE" and not np.array_equal(decoded.reshape(stored.shape), stored):
+                raise ToonprepError(f"accessor {index}: meshopt did not give back the data it encoded")
+            stored = decoded.reshape(stored.shape)
+        view: dict[str, Any] = {"buffer": 1, "byteLength": len(stored.reshape(-1).view(np.uint8))}
+        view["byteOffset"] = layout.fallback
+        layout.fallback += view["byteLength"] + (-view["byteLength"] % 4)
+        if stride is not None:
+            view["byteStride"] = stride
+        view["target"] = acc.TARGET_ELEMENT_ARRAY_BUFFER if mode != "ATTRIBUTES" else acc.TARGET_ARRAY_BUFFER
+        ext: dict[str, Any] = {"buffer": 0, "byteLength": len(data), "byteStride": size, "count": len(stored), "mode": mode}
+        if filter_name != "NONE":
+            ext["filter"] = filter_name
+        view["extensions"] = {MESHOPT: ext}
+        layout.add_block(data, ext)
+        gltf["bufferViews"].append(view)
+        accessor["bufferView"] = len(gltf["bufferViews"]) - 1
+        accessor.pop("byteOffset", None)
+        accessor["componentType"] = component
+        if normalized:
+            accessor["normalized"] = True
+        if filter_name == "OCTAHEDRAL":
+            layout.used.add(QUANTIZATION)
+        if "min" in accessor or "max" in accessor or role == "POSITION":
+            typed = _typed(stored, accessor)
+            accessor["min"], accessor["max"] = acc.value_bounds(typed)
+        layout.used.add(MESHOPT)
+
+
+def _meshopt_indices(meshopt: Any, values: np.ndarray, triangles: bool) -> tuple[bytes, int, str, np.ndarray]:
+    """(encoded bytes, index size, mode, indices as stored) — exact; the triangle codec only where it keeps order."""
+    size = 2 if values.dtype.itemsize <= 2 else 4
+    stored = values.astype(np.uint16 if size == 2 else np.uint32)
+    if triangles and len(stored) % 3 == 0:
+        data = meshopt.encode_gltf_buffer(stored, "TRIANGLES")
+        if np.array_equal(meshopt.decode_gltf_buffer(data, len(stored), size, "TRIANGLES"), stored):
+            return data, size, "TRIANGLES", stored
+    data = meshopt.encode_gltf_buffer(stored, "INDICES")
+    if not np.array_equal(meshopt.decode_gltf_buffer(data, len(stored), size, "INDICES"), stored):
+        raise ToonprepError("meshopt did not give back the indices it encoded")
+    return data, size, "INDICES", stored
+
+
+def _meshopt_attribute(
+    meshopt: Any, accessor: dict[str, Any], role: str, values: np.ndarray, settings: Compression
+) -> tuple[np.ndarray, int, bool, str]:
+    """(rows of bytes to encode, componentType, normalized, filter) for one vertex attribute or morph target."""
+    count = len(values)
+    flat = values.reshape(count, -1)
+    component = accessor["componentType"]
+    if component != _FLOAT or role.startswith("WEIGHTS_"):
+        layout = acc.layout_of(accessor)
+        stride = acc.element_stride(layout, True)
+        rows = np.frombuffer(acc.pack_elements(values, layout, stride), np.uint8).reshape(count, stride)
+        return rows, component, bool(accessor.get("normalized")), "NONE"
+    floats = flat.astype(np.float64)
+    if _is_unit(role, floats):
+        four = np.ones((count, 4), np.float32)
+        four[:, :3] = floats[:, :3]
+        if floats.shape[1] == 4:
+            four[:, 3] = np.where(floats[:, 3] < 0, -1.0, 1.0)
+        stride = 4 if settings.normal_bits <= 8 else 8
+        rows = meshopt.encode_filter_oct(four, stride, settings.normal_bits)
+        return rows.view(np.uint8).reshape(count, stride), 5120 if stride == 4 else 5122, True, "OCTAHEDRAL"
+    if role.startswith("COLOR_") and floats.size and floats.min() >= 0.0 and floats.max() <= 1.0:
+        codes = acc.quantize_normalized(floats, np.dtype("<u2"))
+        layout = acc.layout_of({"componentType": 5123, "type": accessor["type"]})
+        stride = acc.element_stride(layout, True)
+        rows = np.frombuffer(acc.pack_elements(codes, layout, stride), np.uint8).reshape(count, stride)
+        return rows, 5123, True, "NONE"
+    finite = np.where(np.isfinite(flat), flat, 0.0).astype(np.float32)
+    rows = meshopt.encode_filter_exp(finite, settings.float_bits, "SharedVector")
+    return rows.view(np.uint8).reshape(count, -1), _FLOAT, False, "EXPONENTIAL"
+
+
+def _is_unit(role: str, floats: np.ndarray) -> bool:
+    if role in ("NORMAL", "TANGENT"):
+        return True
+    if not role.startswith("_") or floats.shape[1] not in (3, 4) or not len(floats):
+        return False
+    lengths = np.sqrt(np.einsum("ij,ij->i", floats[:, :3], floats[:, :3]))
+    unit = bool(np.all(np.abs(lengths - 1.0) <= _UNIT_TOLERANCE))
+    return unit and (floats.shape[1] == 3 or bool(np.all(np.abs(np.abs(floats[:, 3]) - 1.0) <= _UNIT_TOLERANCE)))
+
+
+def _typed(rows: np.ndarray, accessor: dict[str, Any]) -> np.ndarray:
+    """Decoded rows of bytes as the accessor's component type (padding columns dropped)."""
+    layout = acc.layout_of(accessor)
+    if rows.ndim == 1:
+        return rows
+    data = np.ascontiguousarray(rows).view(np.uint8).reshape(len(rows), -1)
+    return acc.read_elements(data.tobytes(), 0, len(rows), data.shape[1], layout)
+
+
+# ------------------------------------------------------------------------------------------------ draco
+def _encode_draco(layout: _Layout, settings: Compression) -> None:
+    try:
+        import DracoPy
+    except ImportError:
+        raise ToonprepError("--compress draco needs DracoPy (pip install DracoPy)") from None
+    gltf = layout.gltf
+    roles = _mesh_roles(gltf)
+    users: dict[int, int] = {}
+    for mesh in gltf["meshes"]:
+        for prim in mesh["primitives"]:
+            for index in prim.get("attributes", {}).values():
+                users[index] = users.get(index, 0) + 1
+    for m, mesh in enumerate(gltf["meshes"]):
+        for p, prim in enumerate(mesh["primitives"]):
+            if prim.get("mode", 4) != 4:
+                continue  # strips, fans, lines and points stay uncompressed
+            where = f"mesh {m} primitive {p}"
+            attributes = prim.get("attributes", {})
+            if "POSITION" not in attributes:
+                continue
+            for name, index in attributes.items():
+                if index not in roles:
+                    raise ToonprepError(f"{where}: Draco cannot carry {name} (sparse, shared with a skin or animation, "
+                                        f"or without data); use --compress meshopt")
+                if users[index] > 1:
+                    raise ToonprepError(f"{where}: {name} is shared with another primitive, and Draco compresses each "
+                                        f"primitive alone; use --compress meshopt")
+                if gltf["accessors"][index]["componentType"] in (5120, 5122):
+                    raise ToonprepError(f"{where}: Draco (DracoPy) cannot carry the signed-integer attribute {name}; "
+                                        f"use --compress meshopt")
+            if "indices" in prim and prim["indices"] not in roles:
+                raise ToonprepError(f"{where}: Draco cannot carry its sparse or shared index buffer")
+            _draco_primitive(DracoPy, layout, prim, where, settings)
+    layout.used.add(DRACO)
+
+
+def _draco_primitive(DracoPy: Any, layout: _Layout, prim: dict[str, Any], where: str, settings: Compression) -> None:
+    gltf = layout.gltf
+    accessors = gltf["accessors"]
+    attributes = prim["attributes"]
+    positions = layout.raw(attributes["POSITION"]).astype(np.float64)
+    count = len(positions)
+    if "indices" in prim:
+        faces = layout.raw(prim["indices"]).astype(np.uint32)
+    else:
+        faces = np.arange(count, dtype=np.uint32)
+    faces = faces[: len(faces) - len(faces) % 3].reshape(-1, 3)
+    normals = layout.raw(attributes["NORMAL"]).astype(np.float64) if "NORMAL" in attributes else None
+    generic: dict[int, np.ndarray] = {}
+    ids: dict[str, int] = {}
+    for k, (name, index) in enumerate(sorted(attributes.items())):
+        if name in ("POSITION", "NORMAL"):
+            continue
+        values = layout.raw(index)
+        generic[100 + k] = np.ascontiguousarray(values.reshape(count, -1))
+        ids[name] = 100 + k
+    try:
+        data = DracoPy.encode(
+            positions, faces, quantization_bits=settings.position_bits, compression_level=7, preserve_order=True,
+            normals=normals, normal_quantization_bits=settings.normal_bits if normals is not None else None,
+            generic_attributes=generic or None,
+        )
+        decoded = DracoPy.decode(data)
+    except Exception as err:  # DracoPy raises its own types
+        raise ToonprepError(f"{where}: Draco cannot encode it ({err})") from None
+    out_faces = np.asarray(decoded.faces).reshape(-1, 3)
+    out_points = np.asarray(decoded.points)
+    if len(out_points) != count or not np.array_equal(out_faces, faces):
+        raise ToonprepError(f"{where}: Draco changed its vertices or triangles (degenerate or unused data); "
+                            f"use --compress meshopt")
+    for attribute in decoded.attributes:
+        kind = attribute["attribute_type"]
+        if kind == 0:
+            ids["POSITION"] = attribute["unique_id"]
+        elif kind == 1 and normals is not None:
+            ids["NORMAL"] = attribute["unique_id"]
+    for name, unique in ids.items():
+        got = decoded.get_attribute_by_unique_id(unique)
+        if name not in ("POSITION", "NORMAL") and not np.array_equal(
+            np.asarray(got["data"]).reshape(generic[unique].shape), generic[unique]
+        ):
+            raise ToonprepError(f"{where}: Draco did not give back {name} exactly; use --compress meshopt")
+    position_accessor = accessors[attributes["POSITION"]]
+    position_accessor["min"], position_accessor["max"] = acc.value_bounds(out_points.astype(np.float32))
+    for index in list(attributes.values()) + ([prim["indices"]] if "indices" in prim else []):
+        accessors[index].pop("bufferView", None)
+        accessors[index].pop("byteOffset", None)
+    if "indices" not in prim:  # Draco always stores triangles: give the primitive an index accessor
+        accessors.append({"componentType": 5125 if count > 65535 else 5123, "count": faces.size, "type": "SCALAR"})
+        prim["indices"] = len(accessors) - 1
+    else:
+        accessors[prim["indices"]]["count"] = faces.size
+    view = {"buffer": 0, "byteLength": len(data)}
+    gltf["bufferViews"].append(view)
+    extension = {"bufferView": len(gltf["bufferViews"]) - 1, "attributes": {n: ids[n] for n in sorted(ids)}}
+    prim.setdefault("extensions", {})[DRACO] = extension
+    layout.add_block(data, view)
