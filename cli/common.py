@@ -21,14 +21,34 @@ T = TypeVar("T")
 
 
 class UI:
-    """Messages for people: info on stdout (stderr under ``--json``), warnings on stderr, optional progress."""
+    """Messages for people: info on stdout (stderr under ``--json``), warnings on stderr, optional progress.
+
+    Between :meth:`hold` and :meth:`release` info messages are kept back: a command's results are told only once
+    its output is in place, and not at all when writing it fails (the error line is then all the user sees).
+    """
 
     def __init__(self, quiet: bool = False, verbose: bool = False, json_mode: bool = False):
         self.quiet, self.verbose, self.json_mode = quiet, verbose, json_mode
+        self._held: list[str] | None = None
 
     def info(self, message: str) -> None:
-        if not self.quiet:
+        if self.quiet:
+            return
+        if self._held is not None:
+            self._held.append(message)
+        else:
             print(message, file=sys.stderr if self.json_mode else sys.stdout)
+
+    def hold(self) -> None:
+        """Keep info messages back until :meth:`release` (warnings still go out at once)."""
+        if self._held is None:
+            self._held = []
+
+    def release(self) -> None:
+        """Print the messages kept back since :meth:`hold` and print the next ones at once."""
+        held, self._held = self._held or [], None
+        for message in held:
+            self.info(message)
 
     def detail(self, message: str) -> None:
         if self.verbose and not self.quiet:
@@ -65,6 +85,30 @@ def add_document_io(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="allow buffer/image URIs outside the asset's folder (absolute or ../ paths; never network)",
     )
+    parser.add_argument(
+        "--compress",
+        choices=("meshopt", "draco"),
+        help="write the meshes compressed: EXT_meshopt_compression + KHR_mesh_quantization, or Draco "
+        "(every toon channel kept; see docs/compression.md)",
+    )
+    parser.add_argument(
+        "--quantize-normal",
+        type=int,
+        metavar="BITS",
+        help="bits for unit vectors (NORMAL, TANGENT, outline normals) with --compress (default 10: within 0.35 deg)",
+    )
+
+
+def compression_of(args: argparse.Namespace):  # -> Compression | None
+    """The :class:`~toonprep.gltf.encode_compressed.Compression` that --compress/--quantize-normal ask for."""
+    method, bits = getattr(args, "compress", None), getattr(args, "quantize_normal", None)
+    if method is None:
+        if bits is not None:
+            raise ToonprepError("--quantize-normal needs --compress meshopt or --compress draco")
+        return None
+    from toonprep.gltf.encode_compressed import Compression
+
+    return Compression(method) if bits is None else Compression(method, normal_bits=bits)
 
 
 def output_path(args: argparse.Namespace) -> Path:
@@ -95,22 +139,32 @@ def check_output(args: argparse.Namespace) -> Path:
 def load_document(args: argparse.Namespace, ui: UI) -> Document:
     """Load INPUT as a document, reporting what the loader noted (decoded compression, ...).
 
-    For commands that write a file (INPUT, -o, --in-place) the output path is checked first.
+    For commands that write a file (INPUT, -o, --in-place) the output path is checked first, and from here on the
+    command's messages are held back until :func:`save_document` has the output in place (see :class:`UI`).
     """
     from toonprep.gltf import load
 
     if hasattr(args, "in_place"):
         check_output(args)
+        ui.hold()
+        compression_of(args)  # a bad --compress/--quantize-normal is refused before any work
     doc = load(args.input, allow_outside=getattr(args, "allow_external", False))
     for note in doc.notes:
         ui.warn(note)
     return doc
 
 
-def save_document(doc: Document, args: argparse.Namespace, ui: UI) -> Path:
-    """Save to :func:`output_path` atomically and print the path."""
+def save_document(
+    doc: Document, args: argparse.Namespace, ui: UI, also: dict[Path, bytes] | None = None
+) -> Path:
+    """Save to :func:`output_path`, with the files ``also`` (e.g. sidecars), all or none; then tell the results.
+
+    A write fault (full disk, no permission, read-only folder, a folder in the way) is a ``ToonprepError`` naming the
+    path: the command stops with one line and exit status 2, nothing written, nothing told.
+    """
     target = output_path(args)
-    doc.save(target)
+    doc.save(target, compress=compression_of(args), also=also)
+    ui.release()
     ui.info(str(target))
     return target
 

@@ -6,6 +6,7 @@ Exit status: 0 success, 2 bad input or refused operation (``toonprep: error: ...
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import json
 import sys
@@ -102,17 +103,37 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("toonprep: interrupted", file=sys.stderr)
         return 130
+    except OSError as err:  # a file the system refused (writes go through toonprep.gltf.atomic, which says so itself)
+        if args.debug:
+            raise
+        if err.errno not in _REFUSED_BY_SYSTEM:
+            return _internal_error(err)
+        where = f"{str(err.filename)!r}: " if err.filename else ""
+        print(f"toonprep: error: {where}{err.strerror}", file=sys.stderr)
+        return 2
     except Exception as err:  # a bug: still one line unless --debug
         if args.debug:
             raise
-        print(
-            f"toonprep: internal error: {type(err).__name__}: {err} (rerun with --debug for the traceback)",
-            file=sys.stderr,
-        )
-        return 1
+        return _internal_error(err)
+    ui.release()
     if args.json:
         print(json.dumps(summary, indent=2, default=_jsonable))
     return 0
+
+
+#: OSError numbers that describe the machine, not a bug: full disk or quota, no permission, read-only file system,
+#: a folder or a file where the other is needed, a file too large for the limits.
+_REFUSED_BY_SYSTEM = {
+    errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.EISDIR, errno.ENOTDIR, errno.EFBIG,
+}  # fmt: skip
+
+
+def _internal_error(err: BaseException) -> int:
+    print(
+        f"toonprep: internal error: {type(err).__name__}: {err} (rerun with --debug for the traceback)",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _jsonable(value: object) -> object:

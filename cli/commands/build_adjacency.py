@@ -13,6 +13,7 @@ toonprep build-adjacency hero.glb                        # writes hero.toon.glb
 toonprep build-adjacency hero.glb --border repeat -o hero_adj.glb
 toonprep build-adjacency scan.glb --weld-tolerance 1e-5 --ignore-winding
 toonprep build-adjacency hero.glb --sidecar build/adjacency --no-embed   # raw .u32 files + manifest only
+toonprep build-adjacency hero.glb --sidecar build/adjacency --overwrite   # replace the sidecar files of a last run
 toonprep build-adjacency hero.glb --json > adjacency_report.json
 """
 
@@ -51,18 +52,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --sidecar: write only the sidecar files, no glTF output",
     )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="with --sidecar: replace sidecar files that already exist in DIR (without it that is refused)",
+    )
 
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.errors import require
-    from toonprep.gltf import write_atomic
+    from toonprep.gltf.atomic import write_files_atomic
     from toonprep.steps import build_adjacency as step
 
     from ..common import load_document, output_path, save_document
 
     require(not args.no_embed or args.sidecar is not None, "--no-embed needs --sidecar DIR")
+    require(not args.overwrite or args.sidecar is not None, "--overwrite goes with --sidecar DIR")
     if not args.no_embed:
         output_path(args)  # refuse a bad -o/--in-place before any work
+    if args.sidecar is not None:
+        require(not args.sidecar.exists() or args.sidecar.is_dir(), f"--sidecar {str(args.sidecar)!r} is not a folder")
+        _check_sidecar([args.sidecar / f"{args.input.stem}.adjacency.json"], args.overwrite)  # before any work
     options = step.Options(border=args.border, weld_tolerance=args.weld_tolerance, ignore_winding=args.ignore_winding)
     doc = load_document(args, ui)
     results, report = step.build(doc, options, embed=not args.no_embed)
@@ -79,13 +89,25 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         f"{totals['inconsistent_windings']} inconsistent windings, "
         f"{totals['degenerate_triangles']} degenerate triangles"
     )
-    if not args.no_embed:
-        report["output"] = str(save_document(doc, args, ui))
+    sidecar: dict[Path, bytes] = {}
     if args.sidecar is not None:
-        args.sidecar.mkdir(parents=True, exist_ok=True)
-        files = step.sidecar_files(results, options, args.input.stem)
-        for name, data in files.items():
-            write_atomic(args.sidecar / name, data)
-        report["sidecar"] = [str(args.sidecar / name) for name in files]
-        ui.info(f"{len(files) - 1} adjacency buffer(s) and {args.input.stem}.adjacency.json in {args.sidecar}")
+        named = step.sidecar_files(results, options, args.input.stem)
+        sidecar = {args.sidecar / name: data for name, data in named.items()}
+        _check_sidecar(list(sidecar), args.overwrite)
+        report["sidecar"] = [str(path) for path in sidecar]
+        ui.info(f"{len(sidecar) - 1} adjacency buffer(s) and {args.input.stem}.adjacency.json in {args.sidecar}")
+    if args.no_embed:
+        write_files_atomic(sidecar)
+    else:  # the sidecar files and the glTF output together: all of them or none
+        report["output"] = str(save_document(doc, args, ui, also=sidecar))
     return report
+
+
+def _check_sidecar(paths: list[Path], overwrite: bool) -> None:
+    """Refuse to replace an existing sidecar file unless ``--overwrite``."""
+    from toonprep.errors import ToonprepError
+
+    existing = [path for path in paths if path.exists()]
+    if existing and not overwrite:
+        more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
+        raise ToonprepError(f"sidecar file {str(existing[0])!r}{more} exists: give --overwrite to replace it")

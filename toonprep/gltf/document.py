@@ -14,7 +14,7 @@ import contextlib
 import copy
 import os
 import urllib.parse
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -474,12 +474,19 @@ class Document:
             del self.json["buffers"]
 
     # ----------------------------------------------------------------------------------------------- saving
-    def save(self, path: str | os.PathLike[str], compress: Compression | None = None) -> Path:
-        """Write the document to ``path`` (.glb or .gltf by suffix): every file it needs, or none (see
-        :func:`~toonprep.gltf.atomic.write_files_atomic`). A fault is a :class:`ToonprepError` naming the path.
+    def save(
+        self,
+        path: str | os.PathLike[str],
+        compress: Compression | None = None,
+        *,
+        also: Mapping[Path, bytes] | None = None,
+    ) -> Path:
+        """Write the document to ``path`` (.glb or .gltf by suffix): every file it needs (:meth:`output_files`) and
+        the files ``also`` (e.g. sidecars), all of them or none (:func:`~toonprep.gltf.atomic.write_files_atomic`).
+        A fault is a :class:`ToonprepError` naming the path.
         ``compress`` writes meshes compressed (:mod:`toonprep.gltf.encode_compressed`)."""
         path = Path(path)
-        write_files_atomic(self.output_files(path, compress))
+        write_files_atomic({**(also or {}), **self.output_files(path, compress)})  # the main file last
         return path
 
     def output_files(self, path: str | os.PathLike[str], compress: Compression | None = None) -> dict[Path, bytes]:
@@ -718,8 +725,13 @@ _IMAGE_MAGIC = (
     (b"\xff\xd8\xff", "image/jpeg"),
     (b"\xabKTX 20\xbb\r\n\x1a\n", "image/ktx2"),
 )
-_IMAGE_SUFFIX = {"image/png": ".png", "image/jpeg": ".jpg", "image/ktx2": ".ktx2", "image/webp": ".webp",
-                 "image/avif": ".avif"}
+_IMAGE_SUFFIX = {
+    "image/png": ".png",
+    "image/jpeg": ".jpg",
+    "image/ktx2": ".ktx2",
+    "image/webp": ".webp",
+    "image/avif": ".avif",
+}
 
 
 def image_mime(data: bytes) -> str | None:
