@@ -31,6 +31,10 @@ def add_selection_arguments(parser: argparse.ArgumentParser) -> None:
                              "(model units; default 0: hard border)")
     mixing.add_argument("--keep-sharp", action="store_true",
                         help="keep the normals of hard edges (vertices sharing a position with different normals)")
+    layer = parser.add_argument_group("layering (edits stack in the order they first ran; paint is one of them)")
+    layer.add_argument("--as", dest="id", metavar="NAME",
+                       help="name this edit: edits with different names stack, and rerunning a name replaces only "
+                            "that edit (default: the unnamed edit of this command, which a rerun replaces)")
 
 
 def selection_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -38,7 +42,7 @@ def selection_options(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "mesh": tuple(args.mesh), "primitive": tuple(args.primitive), "material": tuple(args.material),
         "mask": args.mask, "mask_invert": args.mask_invert, "mask_threshold": args.mask_threshold, "mix": args.mix,
-        "factor": args.factor, "falloff": args.falloff, "keep_sharp": args.keep_sharp,
+        "factor": args.factor, "falloff": args.falloff, "keep_sharp": args.keep_sharp, "id": args.id,
     }
 
 
@@ -49,5 +53,6 @@ def report_rows(report: dict[str, Any], ui: Any, what: str) -> None:
         ui.detail(f"{row['label']}: {row['changed']} of {row['vertices']} normals changed, {row['selected']} "
                   f"selected, {row['beyond_max_distance']} beyond --max-distance, {row['sharp_kept']} kept sharp{note}")
     totals = report["totals"]
+    what += f" as {report['id']}" if report.get("id") else ""
     ui.info(f"{what}: {totals['changed']} of {totals['vertices']} normals changed in {len(report['primitives'])} "
             f"primitive(s)")

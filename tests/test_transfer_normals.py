@@ -147,24 +147,31 @@ def test_rerun_replaces_and_restores(tmp_path):
     assert normals_of(doc).tobytes() == normals_of(load(original)).tobytes()
 
 
-def test_a_rerun_forgets_the_bases_of_later_normal_steps(tmp_path):
+def test_a_rerun_keeps_the_later_normal_steps_on_top(tmp_path):
     ball, triangles = sphere_mesh(subdivisions=1)
     source = tmp_path / "ball.glb"
     document(("Head", ball, triangles)).save(source)
+    doc = load(source)
     transfer = Options(proxy="sphere", center=(0, 0, 0), radius=1, factor=0.5)
     edit = edit_normals.Options(operation="align", axis=(0, 1, 0), factor=0.5)
-    doc = load(source)
     transfer_normals.apply(doc, transfer)
     edit_normals.apply(doc, edit)
     pipeline_once = normals_of(doc).copy()
     entries = doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]
+    assert entries["transfer-normals"]["layer"] < entries["edit-normals"]["layer"]
+    transfer_normals.apply(doc, transfer)  # same result below: the edit above is kept bit for bit
     assert set(entries) == {"transfer-normals", "edit-normals"}
-    transfer_normals.apply(doc, transfer)  # rewrites NORMAL: edit-normals' base is stale now
-    assert set(entries) == {"transfer-normals"}
-    edit_normals.apply(doc, edit)
-    np.testing.assert_array_equal(normals_of(doc), pipeline_once)  # the pipeline rerun is the pipeline once
+    assert normals_of(doc).tobytes() == pipeline_once.tobytes()
     edit_normals.apply(doc, edit)  # and an edit rerun does not stack either
-    np.testing.assert_array_equal(normals_of(doc), pipeline_once)
+    assert normals_of(doc).tobytes() == pipeline_once.tobytes()
+    # A weaker transfer underneath: the edit stays on top, its change carried onto the new normals.
+    transfer_normals.apply(doc, Options(proxy="sphere", center=(0, 0, 0), radius=1, factor=0.25))
+    assert set(entries) == {"transfer-normals", "edit-normals"}
+    edit_normals.apply(doc, edit)  # recomputing the edit on the new base gives the same as a fresh pipeline
+    fresh = load(source)
+    transfer_normals.apply(fresh, Options(proxy="sphere", center=(0, 0, 0), radius=1, factor=0.25))
+    edit_normals.apply(fresh, edit)
+    assert normals_of(doc).tobytes() == normals_of(fresh).tobytes()
 
 
 def test_fitted_ellipsoid_and_reported_parameters():
@@ -230,7 +237,7 @@ def test_smoothed_proxy_removes_bumps():
 
     assert error(normals_of(doc)) < 0.5 * error(vertex_normals(positions, triangles))
     assert report["proxy"] == {"type": "smoothed", "iterations": 30}
-    assert doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]["transfer-normals"] == {"accessor": None}
+    assert doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]["transfer-normals"] == {"accessor": None, "layer": 0}
 
 
 def test_keep_sharp_and_projected_mapping():

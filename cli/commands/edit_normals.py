@@ -17,6 +17,7 @@ toonprep edit-normals hero.glb align 0,1,0 --mask _MASK --mix blend --factor 0.3
 toonprep edit-normals hero.glb flatten 0,1,0 --material Hair
 toonprep edit-normals hero.glb smooth 20 --mesh Body --keep-sharp
 toonprep edit-normals hero.glb reset --material Skin --weighting angle
+toonprep edit-normals hero.glb align 0,1,0 --material Hair --factor 0.3 --as hair   # stacks on the edits above
 """
 
 OPERATIONS = ("radial", "directional", "align", "flatten", "smooth", "reset")

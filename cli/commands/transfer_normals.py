@@ -14,6 +14,7 @@ toonprep transfer-normals hero.glb --proxy mesh:face_proxy.glb#FaceProxy --mask 
 toonprep transfer-normals hero.glb --proxy smoothed:80 --material Skin --mix blend --factor 0.7
 toonprep transfer-normals hero.glb --proxy capsule --fit --mesh Arm --mapping projected --max-distance 0.05
 toonprep transfer-normals hero.glb --proxy ellipsoid --proxy-transform world --center 0,1.6,0 --radii .1,.13,.12
+toonprep transfer-normals hero.glb --proxy sphere --mesh Hair --as hair       # a second, separately named transfer
 """
 
 
@@ -34,8 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="ellipsoid/box orientation, XYZ Euler angles in degrees (Blender's default order)")
     proxy.add_argument("--half-length", type=float, metavar="H", help="capsule spine / cylinder half length")
     proxy.add_argument("--fit", action="store_true",
-                       help="fit every parameter to the selected vertices (least squares; parameters not given are "
-                            "fitted anyway, given ones override the fit)")
+                       help="fit the proxy to the selected vertices even when every required parameter is given, so "
+                            "the orientation comes from the fit too (parameters not given are fitted anyway; given "
+                            "ones override the fit)")
     proxy.add_argument("--proxy-transform", choices=("object", "world"), default="object",
                        help="object (default): proxy in each mesh's own coordinates; world: in world space")
     mapping = parser.add_argument_group("mapping")
@@ -64,13 +66,15 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     doc = load_document(args, ui)
     report = step.apply(doc, options)
     proxy = report["proxy"]
-    if proxy.get("fitted"):
-        shown = {k: v for k, v in proxy.items() if k not in ("type", "fitted", "rotation")}
-        ui.info(f"fitted {proxy['type']}: " + ", ".join(f"{k} {_numbers(v)}" for k, v in shown.items()))
+    if proxy.get("fitted"):  # in the options' form, ready to pin the proxy
+        shown = {k: v for k, v in proxy.items() if k not in ("type", "fitted", "rotation_matrix")}
+        ui.info(f"fitted {proxy['type']}: " + " ".join(f"--{k.replace('_', '-')}={_numbers(v)}"
+                                                       for k, v in shown.items()))
     report_rows(report, ui, "transfer-normals")
     report["output"] = str(save_document(doc, args, ui))
     return report
 
 
 def _numbers(value: Any) -> str:
-    return ",".join(f"{v:.6g}" for v in value) if isinstance(value, list) else f"{value:.6g}"
+    """Numbers as the options take them, to 9 significant digits (--json holds them exactly)."""
+    return ",".join(f"{v:.9g}" for v in value) if isinstance(value, list) else f"{value:.9g}"

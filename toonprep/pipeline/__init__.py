@@ -73,12 +73,18 @@ def pipeline_from_dict(data: dict[str, Any], where: str = "pipeline", make_optio
     if not isinstance(raw_steps, list) or not raw_steps:
         raise ToonprepError(f"{where}: no [[step]] tables")
     steps = []
+    instances: dict[tuple[str, Any], int] = {}  # normal edits (steps with an ``id`` option) stack by id
     for i, table in enumerate(raw_steps):
         table = dict(table)
         name = table.pop("name", None)
         if not isinstance(name, str):
             raise ToonprepError(f"{where}: step {i + 1} has no name")
-        steps.append((name, make_options(name, table)))
+        options = make_options(name, table)
+        if hasattr(options, "id") and instances.setdefault((name, options.id), i + 1) != i + 1:
+            raise ToonprepError(f"{where}: step {i + 1} would replace step {instances[(name, options.id)]} (both "
+                                f"{name} {'id ' + repr(options.id) if options.id else 'without an id'}): give each "
+                                "its own id to stack them")
+        steps.append((name, options))
     suffix = settings.get("suffix", ".glb")
     if suffix not in (".glb", ".gltf"):
         raise ToonprepError(f"{where}: suffix must be .glb or .gltf")

@@ -14,7 +14,8 @@ weight exactly as in ``transfer-normals`` (:class:`toonprep.steps.transfer_norma
 * ``reset``: the mesh's default normals (``weighting`` ``area`` (default, face-weighted), ``angle`` or ``uniform``).
 
 Points and axes are in each mesh's own coordinates (``space = "object"``, default) or in world space (``"world"``).
-Only NORMAL is written; the base is kept so that a rerun replaces instead of stacking (see ``transfer-normals``).
+Only NORMAL is written. Each instance (unnamed, or named by ``id``) is one layer of
+:mod:`toonprep.steps.normal_layers`: a rerun replaces only that instance, so several named edits stack.
 """
 
 from __future__ import annotations
@@ -77,8 +78,8 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
             for (normals, found), part in zip(proposals, np.split(edited, np.cumsum([a.sum() for a in active])[:-1]),
                                               strict=True):
                 normals[found] = part
-    rows = finish(doc, NAME, targets, proposals, options.mix, dataclasses.asdict(options))
-    return summary(rows, operation=operation)
+    rows = finish(doc, NAME, targets, proposals, options, dataclasses.asdict(options))
+    return summary(rows, operation=operation, id=options.id)
 
 
 def _pointwise(operation: str, normals: np.ndarray, points: np.ndarray, options: Options,

@@ -1,18 +1,19 @@
 """Which vertices a normal edit reaches and how its result is mixed in: shared by ``transfer-normals`` and
 ``edit-normals``.
 
-:class:`Selection` holds the options (primitive filters, vertex mask, mixing, falloff, keep-sharp). :func:`prepare`
-turns them into one :class:`Target` per selected primitive (the normals to start from, the weights, the world
-placement) and :func:`finish` mixes a step's proposed normals in and writes NORMAL. What a step starts from is kept:
-the first run stores the primitive's NORMAL accessor as it was in ``extras.toonprep[step] = {"accessor": i}``
-(``None``: there was no NORMAL, and the angle-weighted normals stand in), and a rerun starts from it again, so
-rerunning replaces instead of stacking; a primitive that a rerun no longer selects gets that NORMAL back. A rerun
-also forgets what later normal steps based on a primitive it rewrites, as their result is gone.
+:class:`Selection` holds the options (primitive filters, vertex mask, mixing, falloff, keep-sharp, the instance
+``id``). :func:`prepare` turns them into one :class:`Target` per selected primitive (the normals to start from, the
+weights, the world placement) and :func:`finish` mixes a step's proposed normals in and writes NORMAL. Each step
+instance is one layer of :mod:`toonprep.steps.normal_layers`: it starts from where it started the first time, so a
+rerun replaces it instead of stacking, the edits above it (later steps, paint) are re-applied on top, and a primitive
+that a rerun no longer selects loses the layer (and gets its NORMAL back when no other edit is left).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import warnings
 from dataclasses import dataclass
 from functools import cached_property
@@ -22,11 +23,10 @@ import numpy as np
 
 from toonprep.errors import require
 from toonprep.geometry.normal_edits import MIX_MODES, border_falloff, keep_sharp, mix_normals, smooth_groups
-from toonprep.geometry.normals import vertex_normals
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
+from toonprep.steps.normal_layers import layer_key, start_normals, unit_rows, write_layer
 
-NORMAL_STEPS = ("transfer-normals", "edit-normals")
 SPACES = ("object", "world")
 
 
@@ -45,7 +45,8 @@ class Selection:
     (``normalize(n + w * new)``), see :func:`toonprep.geometry.normal_edits.mix_normals`. ``factor`` scales the
     weight (default 1). ``falloff`` D > 0 extends the edit beyond the selection's border, fading to nothing over the
     edge-path distance D (model units, object space). ``keep_sharp``: vertices on hard edges (one position, several
-    normals) keep their normals.
+    normals) keep their normals. ``id``: the instance's name (letters, digits, ``- _ .``); instances with different
+    names stack as separate layers, a rerun of one name replaces only that one (None: the unnamed instance).
     """
 
     mesh: tuple[str, ...] = ()
@@ -58,6 +59,7 @@ class Selection:
     factor: float = 1.0
     falloff: float = 0.0
     keep_sharp: bool = False
+    id: str | None = None
 
 
 @dataclass
@@ -94,12 +96,6 @@ class Target:
         return unit_rows(normals @ self.linear)
 
 
-def unit_rows(vectors: np.ndarray) -> np.ndarray:
-    """Rows scaled to unit length; zero rows stay zero."""
-    length = np.linalg.norm(vectors, axis=1, keepdims=True)
-    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0.0)
-
-
 def check_selection(selection: Selection, space: str) -> None:
     """Refuse bad selection/mix values with one clear line."""
     require(selection.mix in MIX_MODES, f"mix must be one of {', '.join(MIX_MODES)}, not {selection.mix!r}")
@@ -112,6 +108,10 @@ def check_selection(selection: Selection, space: str) -> None:
         selection.mask_threshold is None or math.isfinite(selection.mask_threshold), "mask threshold must be a number"
     )
     require(space in SPACES, f"space must be one of {', '.join(SPACES)}, not {space!r}")
+    require(
+        selection.id is None or (isinstance(selection.id, str) and re.fullmatch(r"[A-Za-z0-9_.-]+", selection.id)),
+        f"id must be a name of letters, digits, '-', '_' or '.', not {selection.id!r}",
+    )
 
 
 def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[Target]:
@@ -125,12 +125,12 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
             worlds.setdefault(instance.mesh, instance.world)
     masks = _MaskSource(doc, selection.mask) if selection.mask else None
     masked = False  # some chosen primitive has the mask's source
+    key = layer_key(step, selection.id)
     targets = []
     for prim in candidates:
-        entry = _entries(prim).get(step)
-        if prim not in chosen and entry is None:
+        base, base_accessor, had_layer = start_normals(prim, key)
+        if prim not in chosen and not had_layer:
             continue
-        base, base_accessor = _base(prim, entry)
         selected = np.zeros(prim.vertex_count)
         if prim in chosen:
             selected = masks.values(prim) if masks else np.ones(prim.vertex_count)
@@ -158,7 +158,7 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
         points = positions.astype(np.float64) @ linear.T + world[:3, 3]
         targets.append(
             Target(
-                prim, base, base_accessor, entry is not None, weight, selected > 0.0, groups, points, linear, sharp_kept
+                prim, base, base_accessor, had_layer, weight, selected > 0.0, groups, points, linear, sharp_kept
             )
         )
     require(chosen, "the selection matches no triangle primitive with positions")
@@ -171,14 +171,12 @@ def finish(
     step: str,
     targets: list[Target],
     proposals: list[tuple[np.ndarray, np.ndarray]],
-    mix: str,
+    selection: Selection,
     options: dict[str, Any],
 ) -> list[dict[str, Any]]:
-    """Mix each proposal (working-space normals, found mask) into its base, write NORMAL (or restore the base where
-    nothing is selected any more), forget later normal steps' bases on rewritten primitives, record the step.
-    Returns the per-primitive report rows."""
-    recorded = [s.get("name") for s in doc.recorded_steps()]
-    later = (set(recorded[recorded.index(step) + 1 :]) & set(NORMAL_STEPS)) - {step} if step in recorded else set()
+    """Mix each proposal (working-space normals, found mask) into its base and make it the instance's layer (or
+    remove the layer where nothing is selected any more), record the step. Returns the per-primitive report rows."""
+    key = layer_key(step, selection.id)
     rows = []
     for target, (proposal, found) in zip(targets, proposals, strict=True):
         prim = target.primitive
@@ -195,25 +193,47 @@ def finish(
             "sharp_kept": target.sharp_kept,
         }
         if not active.any():
-            if target.had_entry:  # a previous run's edit: give the base back
-                _forget(prim, {step} | later)
-                if target.base_accessor is None:
-                    prim.attributes.pop("NORMAL", None)
-                else:
-                    prim.attributes["NORMAL"] = target.base_accessor
+            if target.had_entry:  # a previous run's edit: take the layer out
+                write_layer(prim, key, None)
                 row["restored"] = True
             rows.append(row)
             continue
         new = target.to_object_normals(proposal).astype(np.float32)
-        mixed = mix_normals(target.base, new, weight, mix)
+        mixed = mix_normals(target.base, new, weight, selection.mix)
         row["changed"] = int((mixed != target.base).any(axis=1).sum())
-        prim.set_attribute("NORMAL", mixed)
+        write_layer(prim, key, mixed)
         _warn_if_outline_frame_changed(prim)
-        _forget(prim, later)
-        prim.toonprep_extras()[step] = {"accessor": target.base_accessor}
         rows.append(row)
-    doc.record_step(step, options)
+    record_instance(doc, step, selection.id, options)
     return rows
+
+
+def record_instance(doc: Document, step: str, instance: str | None, options: dict[str, Any]) -> None:
+    """Record step instance ``instance`` of ``step`` in ``asset.extras.toonprep.steps`` (``{"name", "id",
+    "options"}``; unnamed: no ``id``), replacing only the entry of the same instance. An unnamed instance that
+    replaces one recorded with other options says what it replaced (a warning)."""
+    def same(entry: Any) -> bool:
+        return isinstance(entry, dict) and entry.get("name") == step and entry.get("id") == instance
+
+    before = doc.recorded_steps()
+    old = next((entry for entry in before if same(entry)), None)
+    plain = json.loads(json.dumps(options))  # as the file will hold it (tuples become lists)
+    previous = json.loads(json.dumps(old["options"])) if old is not None and isinstance(old.get("options"), dict) \
+        else None
+    differs = [k for k in {**plain, **previous} if previous.get(k) != plain.get(k)] if previous is not None else []
+    if instance is None and differs:
+        what = ", ".join(f"{k.replace('_', '-')} {json.dumps(previous[k])}" for k in differs if k in previous)
+        warnings.warn(
+            f"{step} replaced the earlier unnamed {step} ({what}); give each edit its own name (--as NAME, id in a "
+            "pipeline) to stack them",
+            UserWarning,
+            stacklevel=3,
+        )
+    doc.record_step(step, options)  # the version, and this entry last
+    record = doc.json["asset"]["extras"]["toonprep"]
+    entry = {"name": step, "options": options} if instance is None else {"name": step, "id": instance,
+                                                                          "options": options}
+    record["steps"] = [s for s in before if not same(s)] + [entry]
 
 
 def _warn_if_outline_frame_changed(prim: Primitive) -> None:
@@ -234,41 +254,6 @@ def summary(rows: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
     """The JSON report: per-primitive rows, totals of the counts, and ``extra`` (the proxy, ...)."""
     keys = ("vertices", "selected", "changed", "beyond_max_distance", "sharp_kept")
     return {"primitives": rows, "totals": {key: sum(row[key] for row in rows) for key in keys}, **extra}
-
-
-def _forget(prim: Primitive, steps: set[str]) -> None:
-    """Drop the normal bases ``steps`` stored on ``prim``; extras left empty go too."""
-    entries = _entries(prim)
-    for name in steps:
-        entries.pop(name, None)
-    extras = prim.json.get("extras")
-    if isinstance(extras, dict) and extras.get("toonprep") == {}:
-        del extras["toonprep"]
-        if not extras:
-            del prim.json["extras"]
-
-
-def _entries(prim: Primitive) -> dict[str, Any]:
-    extras = prim.json.get("extras")
-    if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
-        return extras["toonprep"]
-    return {}
-
-
-def _base(prim: Primitive, entry: Any) -> tuple[np.ndarray, int | None]:
-    """The normals a normal step starts from: the stored base of an earlier run, else the current NORMAL (else the
-    angle-weighted vertex normals), with the accessor they come from (None when computed)."""
-    if entry is not None:
-        require(isinstance(entry, dict) and "accessor" in entry, f"{prim.label}: malformed toonprep normal base")
-        accessor = entry["accessor"]
-    else:
-        accessor = prim.attributes.get("NORMAL")
-    if accessor is None:
-        return vertex_normals(prim.positions, prim.triangles), None
-    values = prim.doc.read_accessor(accessor).astype(np.float32)
-    require(values.shape == (prim.vertex_count, 3), f"{prim.label}: NORMAL must be VEC3 per vertex")
-    require(bool(np.isfinite(values).all()), f"{prim.label}: NORMAL contains NaN or infinite values")
-    return values, accessor
 
 
 def _filter_primitives(doc: Document, candidates: list[Primitive], selection: Selection) -> list[Primitive]:

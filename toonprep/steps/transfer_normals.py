@@ -5,7 +5,10 @@ face instead of following every bump. Proxies (``Options.proxy``):
 
 * analytic ``sphere``, ``ellipsoid``, ``capsule``, ``cylinder``, ``plane``, ``box`` (edges rounded by ``radius``),
   see :mod:`toonprep.geometry.proxies`. Parameters not given are fitted to the selected vertices (least squares,
-  the method of each ``fit_*`` function); those given override the fitted ones, ``fit`` refits everything.
+  the method of each ``fit_*`` function) and those given override the fitted ones; ``fit`` fits even when every
+  required parameter is given, so the orientation (``rotation``, which is never required) comes from the fit too.
+  The report gives the parameters in the options' own form (``rotation`` as the XYZ Euler angles in degrees that
+  ``rotation`` takes, the matrix as ``rotation_matrix``): given back as options they make the same proxy.
   The normal is the exact surface's: at the true closest point (``nearest-interpolated``) or at the ray hit
   (``projected``).
 * ``mesh:PROXY.glb[#node]``: the triangles of a glTF file (every mesh of its default scene, or of node ``node``
@@ -29,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +45,8 @@ from toonprep.geometry import proxies
 from toonprep.geometry.normals import outline_normals, vertex_normals
 from toonprep.geometry.transfer import MeshProxy, smoothed_proxy, transfer
 from toonprep.gltf import Document, mesh_instances
-from toonprep.steps.selection import Selection, Target, finish, prepare, summary, unit_rows
+from toonprep.steps.normal_layers import unit_rows
+from toonprep.steps.selection import Selection, Target, finish, prepare, summary
 
 NAME = "transfer-normals"
 SHAPES = ("sphere", "ellipsoid", "capsule", "cylinder", "plane", "box")
@@ -57,8 +62,9 @@ class Options(Selection):
     (x, y, z); ``radii``: the ellipsoid's semi-axes or the box's half extents; ``radius``: sphere, capsule and
     cylinder radius, box rounding; ``axis``: capsule/cylinder axis or plane normal; ``rotation``: ellipsoid/box
     orientation as XYZ Euler angles in degrees (Blender's default order); ``half_length``: capsule spine / cylinder
-    half length. ``fit``: refit every parameter to the selection. ``mapping``: ``nearest-interpolated`` (default),
-    ``projected``, ``nearest-vertex``. ``max_distance``: None (default) for no limit.
+    half length. ``fit``: fit to the selection even when every required parameter is given (given ones still
+    override the fit). ``mapping``: ``nearest-interpolated`` (default), ``projected``, ``nearest-vertex``.
+    ``max_distance``: None (default) for no limit. ``id``: the instance name (see :class:`Selection`).
     """
 
     proxy: str = "ellipsoid"
@@ -96,8 +102,8 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
             normals[active], found[active] = transfer(proxy, method, target.points[active], target.normals[active],
                                                       max_distance)
         proposals.append((normals, found))
-    rows = finish(doc, NAME, targets, proposals, options.mix, dataclasses.asdict(options))
-    return summary(rows, proxy=described)
+    rows = finish(doc, NAME, targets, proposals, options, dataclasses.asdict(options))
+    return summary(rows, proxy=described, id=options.id)
 
 
 def _proxy(options: Options, targets: list[Target]) -> tuple[Callable[[Target], Any], dict[str, Any]]:
@@ -111,8 +117,12 @@ def _proxy(options: Options, targets: list[Target]) -> tuple[Callable[[Target], 
         return (lambda target: _smoothed(target, iterations)), {"type": "smoothed", "iterations": iterations}
     require(spec in SHAPES, f"unknown proxy {spec!r}: use {', '.join(SHAPES)}, mesh:FILE[#node] or smoothed[:ITER]")
     require(options.mapping != "nearest-vertex", "the nearest-vertex mapping needs a mesh or smoothed proxy")
-    shape, fitted = _analytic(options, targets)
-    return (lambda target: shape), {"type": spec, "fitted": fitted, **_parameters(shape)}
+    shape, fitted, rotation = _analytic(options, targets)
+    described = {"type": spec, "fitted": fitted, **_parameters(shape)}
+    if "rotation" in described:  # the angles the proxy was built from, exactly: --rotation takes them back
+        described["rotation_matrix"] = described.pop("rotation")
+        described["rotation"] = [float(angle) for angle in rotation]
+    return (lambda target: shape), described
 
 
 def _iterations(spec: str) -> int:
@@ -133,38 +143,44 @@ def _smoothed(target: Target, iterations: int) -> MeshProxy:
     return MeshProxy.build(smoothed, triangles, normals)
 
 
-def _analytic(options: Options, targets: list[Target]) -> tuple[Any, bool]:
-    """The analytic proxy: given parameters over fitted ones (fitted when ``fit`` or when any is missing)."""
+def _analytic(options: Options, targets: list[Target]) -> tuple[Any, bool, np.ndarray]:
+    """``(proxy, fitted, rotation)``: the analytic proxy from the given parameters over fitted ones (fitted when
+    ``fit`` or when a required one is missing), and its orientation as the XYZ Euler angles (degrees) it was built
+    from, so that ``--rotation`` given those angles builds the same proxy."""
+    from scipy.spatial.transform import Rotation
+
     needs = {"sphere": ("center", "radius"), "ellipsoid": ("center", "radii"), "plane": ("center", "axis"),
              "capsule": ("center", "axis", "half_length", "radius"),
              "cylinder": ("center", "axis", "half_length", "radius"), "box": ("center", "radii")}[options.proxy]
     given = {name: getattr(options, name) for name in ("center", "radii", "radius", "axis", "rotation",
                                                        "half_length") if getattr(options, name) is not None}
     fitted = options.fit or any(name not in given for name in needs)
-    parameters: dict[str, Any] = {}
+    parameters: dict[str, Any] = {"rotation": np.zeros(3)}
     if fitted:
         points = np.concatenate([t.points[t.selected] for t in targets] or [np.zeros((0, 3))])
         require(len(points) > 0, "nothing is selected to fit the proxy to")
         fit = {"sphere": proxies.fit_sphere, "ellipsoid": proxies.fit_ellipsoid, "capsule": proxies.fit_capsule,
                "cylinder": proxies.fit_cylinder, "plane": proxies.fit_plane, "box": proxies.fit_box}[options.proxy]
         parameters = _parameters(fit(points))
-    if "rotation" in given:
-        from scipy.spatial.transform import Rotation
-
-        given["rotation"] = Rotation.from_euler("xyz", given.pop("rotation"), degrees=True).as_matrix()
+        if "rotation" in parameters:
+            with warnings.catch_warnings():  # gimbal lock: the angles still give the same matrix
+                warnings.simplefilter("ignore")
+                parameters["rotation"] = Rotation.from_matrix(parameters["rotation"]).as_euler("xyz", degrees=True)
     parameters.update(given)
-    shape = options.proxy
     p = parameters
+    angles = np.asarray(p.get("rotation", np.zeros(3)), dtype=np.float64)
+    rotation = Rotation.from_euler("xyz", angles, degrees=True).as_matrix()
+    shape = options.proxy
     if shape == "sphere":
-        return proxies.Sphere(p["center"], p["radius"]), fitted
+        return proxies.Sphere(p["center"], p["radius"]), fitted, angles
     if shape == "ellipsoid":
-        return proxies.Ellipsoid(p["center"], p["radii"], p.get("rotation", np.eye(3))), fitted
+        return proxies.Ellipsoid(p["center"], p["radii"], rotation), fitted, angles
     if shape == "plane":
-        return proxies.Plane(p["center"], p["axis"]), fitted
+        return proxies.Plane(p["center"], p["axis"]), fitted, angles
     if shape == "box":
-        return proxies.Box(p["center"], p["radii"], p.get("rotation", np.eye(3)), p.get("radius") or 0.0), fitted
+        return proxies.Box(p["center"], p["radii"], rotation, p.get("radius") or 0.0), fitted, angles
     kind = proxies.Capsule if shape == "capsule" else proxies.Cylinder
-    return kind(p["center"], p["axis"], p["half_length"], p["radius"]), fitted
+    return kind(p["center"], p["axis"], p["half_length"], p["radius"]), fitted, angles
 
 
 def _parameters(shape: Any) -> dict[str, Any]:

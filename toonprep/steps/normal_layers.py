@@ -1,0 +1,189 @@
+"""The normal edits of a primitive as an ordered stack of *layers* over the NORMAL it had before the first one.
+
+Every step that writes a primitive's lighting normals is a layer: ``transfer-normals``, ``edit-normals`` and a
+``paint`` session. Each instance has a key: the step's name, or ``STEP:ID`` for a named instance (``--as ID``,
+``id = "ID"`` in a pipeline), and paint's later layers ``paint:2``, ``paint:3``, ... A layer is recorded in
+``primitive.extras.toonprep[KEY] = {"accessor": i, "layer": n}``: ``i`` the NORMAL accessor the layer *starts from*
+(``null`` for the bottom layer of a primitive that had no NORMAL: its angle-weighted vertex normals stand in) and
+``n`` its place in the stack (ascending). Layer k's result is layer k+1's start; the top layer's result is NORMAL.
+Entries written before layers had places (``{"accessor": i}`` alone) are ordered as the file's recorded steps.
+
+:func:`write_layer` makes new normals a layer's result:
+
+* a new key becomes the top layer, starting from the current NORMAL;
+* an existing key is recomputed from its own start (the caller's business) and every layer above it is *re-applied*
+  in order by :func:`reapply`: what a later layer did is carried onto its new start instead of being lost;
+* ``None`` removes the layer (it changes nothing any more) and the layers above are re-applied to its start; the
+  primitive's NORMAL comes back bit for bit when no layer is left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from toonprep.errors import require
+from toonprep.geometry.normals import vertex_normals
+from toonprep.gltf import Primitive
+from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
+
+LAYER_STEPS = ("transfer-normals", "edit-normals", "paint")
+PAINT = "paint"
+_UNWRITTEN = -1  # normals computed here that no accessor holds yet
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One normal edit on a primitive: its key, the accessor it starts from (None: computed normals), its place."""
+
+    key: str
+    start: int | None
+    place: int
+
+
+def layer_key(step: str, instance: str | None) -> str:
+    """The key of a step instance: ``step`` unnamed, ``step:instance`` named."""
+    return step if instance is None else f"{step}:{instance}"
+
+
+def layers(prim: Primitive) -> list[Layer]:
+    """The primitive's normal layers, bottom first."""
+    entries = _entries(prim)
+    recorded = [s.get("name") for s in prim.doc.recorded_steps() if isinstance(s, dict)]
+    found = []
+    for key, entry in entries.items():
+        step = key.partition(":")[0]
+        if step not in LAYER_STEPS:
+            continue
+        start = entry.get("accessor") if isinstance(entry, dict) else _UNWRITTEN
+        require(start is None or (isinstance(start, int) and start >= 0),
+                f"{prim.label}: malformed toonprep normal layer {key!r}")
+        place = entry.get("layer")
+        if not isinstance(place, int) or isinstance(place, bool):  # written before layers had places
+            place = (recorded.index(step) if step in recorded else -1) - len(recorded) - 1
+        found.append(Layer(key, start, place))
+    return sorted(found, key=lambda layer: (layer.place, layer.key))
+
+
+def start_normals(prim: Primitive, key: str) -> tuple[np.ndarray, int | None, bool]:
+    """``(normals (n,3) float32, accessor, exists)``: what layer ``key`` starts from: its recorded start, or for a
+    new layer the current NORMAL (the angle-weighted vertex normals where there is none)."""
+    layer = next((layer for layer in layers(prim) if layer.key == key), None)
+    accessor = layer.start if layer is not None else prim.attributes.get("NORMAL")
+    return read_normals(prim, accessor), accessor, layer is not None
+
+
+def read_normals(prim: Primitive, accessor: int | None) -> np.ndarray:
+    """Accessor ``accessor`` as per-vertex normals (n,3) float32; None: the angle-weighted vertex normals."""
+    if accessor is None:
+        return vertex_normals(prim.positions, prim.triangles)
+    values = prim.doc.read_accessor(accessor).astype(np.float32)
+    require(values.shape == (prim.vertex_count, 3), f"{prim.label}: NORMAL must be VEC3 per vertex")
+    require(bool(np.isfinite(values).all()), f"{prim.label}: NORMAL contains NaN or infinite values")
+    return values
+
+
+def paint_key(prim: Primitive) -> str:
+    """The layer a paint session writes: the top layer when it is paint's, else a new paint layer on top."""
+    stack = layers(prim)
+    if stack and stack[-1].key.partition(":")[0] == PAINT:
+        return stack[-1].key
+    used = {layer.key for layer in stack}
+    return next(key for n in range(1, len(stack) + 2) if (key := PAINT if n == 1 else f"{PAINT}:{n}") not in used)
+
+
+def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
+    """Make ``result`` ((n,3) float32, object space) layer ``key``'s result, or remove the layer (None); re-apply
+    the layers above it and write NORMAL (see the module docstring)."""
+    stack = layers(prim)
+    index = next((i for i, layer in enumerate(stack) if layer.key == key), None)
+    if index is None:
+        if result is None:
+            return
+        place = stack[-1].place + 1 if stack else 0
+        prim.toonprep_extras()[key] = {"accessor": prim.attributes.get("NORMAL"), "layer": max(place, 0)}
+        prim.set_attribute("NORMAL", np.ascontiguousarray(result, dtype=np.float32))
+        return
+    entries = _entries(prim)
+    if result is None:
+        current, accessor = read_normals(prim, stack[index].start), stack[index].start
+        del entries[key]
+    else:
+        current, accessor = np.ascontiguousarray(result, dtype=np.float32), _UNWRITTEN
+    above = stack[index + 1 :]
+    for j, upper in enumerate(above):
+        if accessor == upper.start:
+            _drop_empty_extras(prim)
+            return  # this layer starts where it did: it and everything above are unchanged
+        old_start = read_normals(prim, upper.start)
+        if current.tobytes() == old_start.tobytes():
+            _drop_empty_extras(prim)
+            return
+        old_result = read_normals(prim, above[j + 1].start if j + 1 < len(above) else prim.attributes.get("NORMAL"))
+        if accessor == _UNWRITTEN:
+            accessor = prim.doc.add_accessor(current, target=TARGET_ARRAY_BUFFER)
+        entries[upper.key]["accessor"] = accessor
+        current, accessor = reapply(old_start, old_result, current), _UNWRITTEN
+    if accessor == _UNWRITTEN:
+        prim.set_attribute("NORMAL", current)
+    elif accessor is None:
+        prim.remove_attribute("NORMAL")
+    else:
+        prim.attributes["NORMAL"] = accessor
+    _drop_empty_extras(prim)
+
+
+def reapply(old_start: np.ndarray, old_result: np.ndarray, new_start: np.ndarray) -> np.ndarray:
+    """A layer's change carried onto a new start, (n,3) float32.
+
+    A row the layer did not change (``old_result == old_start``) takes ``new_start``; a row whose start did not
+    change keeps ``old_result`` bit for bit; any other row is ``new_start`` turned by the smallest rotation that took
+    ``old_start`` to ``old_result`` (a half turn about an axis perpendicular to the old start where they are
+    opposite; ``old_result`` where either is zero).
+    """
+    out = new_start.astype(np.float32, copy=True)
+    changed = (old_result != old_start).any(axis=1)
+    same = (new_start == old_start).all(axis=1)
+    out[changed & same] = old_result[changed & same]
+    move = changed & ~same
+    if not move.any():
+        return out
+    a, b, v = (unit_rows(x[move].astype(np.float64)) for x in (old_start, old_result, new_start))
+    axis = np.cross(a, b)
+    sine = np.linalg.norm(axis, axis=1)
+    cosine = np.einsum("ij,ij->i", a, b)
+    opposite = sine < 1e-12
+    least = np.argmin(np.abs(a), axis=1)  # the coordinate axis least along a: a perpendicular through it
+    axis[opposite] = np.cross(a[opposite], np.eye(3)[least[opposite]])
+    k = unit_rows(axis)
+    sine = np.where(opposite, 0.0, sine)
+    cosine = np.where(opposite & (cosine > 0.0), 1.0, np.where(opposite, -1.0, cosine))
+    kv = np.einsum("ij,ij->i", k, v)[:, None]
+    turned = v * cosine[:, None] + np.cross(k, v) * sine[:, None] + k * kv * (1.0 - cosine[:, None])
+    degenerate = ~(np.abs(a).sum(axis=1) > 0.0) | ~(np.abs(b).sum(axis=1) > 0.0) | ~(np.abs(v).sum(axis=1) > 0.0)
+    turned[degenerate] = old_result[move][degenerate]
+    out[move] = unit_rows(turned).astype(np.float32)
+    return out
+
+
+def unit_rows(vectors: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length; zero rows stay zero."""
+    length = np.linalg.norm(vectors, axis=1, keepdims=True)
+    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0.0)
+
+
+def _entries(prim: Primitive) -> dict[str, Any]:
+    extras = prim.json.get("extras")
+    if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
+        return extras["toonprep"]
+    return {}
+
+
+def _drop_empty_extras(prim: Primitive) -> None:
+    extras = prim.json.get("extras")
+    if isinstance(extras, dict) and extras.get("toonprep") == {}:
+        del extras["toonprep"]
+        if not extras:
+            del prim.json["extras"]
