@@ -183,3 +183,151 @@ def test_toonprep_output_saved_again_in_the_other_container(first, second, tmp_p
     np.testing.assert_array_equal(final.primitives()[0].attribute("_A"), np.ones((prim.vertex_count, 3)))
     np.testing.assert_array_equal(final.primitives()[0].positions, meshes.split_cube()[0])
     assert validator.problems(validator.validate(out)) == {}
+
+
+# ------------------------------------------------------------------------------------ external files (issue 10)
+GLTF_CORPUS = (
+    "10_custom_normals/10_custom_normals.gltf",
+    "MorphPrimitivesTest/MorphPrimitivesTest.gltf",
+    "SimpleMorph/SimpleMorph.gltf",
+)
+
+
+def _external_uris(path) -> list[str]:
+    gltf = json.loads(path.read_text())
+    return [
+        item["uri"]
+        for item in gltf.get("buffers", []) + gltf.get("images", [])
+        if not item.get("uri", "data:").startswith("data:")
+    ]
+
+
+def _with_marker(doc: Document, value: float) -> Document:
+    for prim in doc.primitives():
+        prim.set_attribute("_MARK", np.full((prim.vertex_count, 3), value, np.float32))
+    return doc
+
+
+def _writable_copy(source, target):
+    """A copy of a corpus folder we may write into (the corpus itself is read-only)."""
+    shutil.copytree(source, target, copy_function=shutil.copyfile)
+    for path in [target, *target.rglob("*")]:
+        path.chmod(0o755 if path.is_dir() else 0o644)
+
+
+def _same_name_copies(models_dir, tmp_path):
+    """Two real .gltf assets in two folders, both named asset.gltf with a buffer asset.bin (a common export)."""
+    sources = []
+    for folder, name in (("a", "10_custom_normals"), ("b", "MorphPrimitivesTest")):
+        target = tmp_path / folder
+        _writable_copy(models_dir / name, target)
+        gltf = json.loads((target / f"{name}.gltf").read_text())
+        gltf["buffers"][0]["uri"] = "asset.bin"
+        (target / f"{name}.bin").rename(target / "asset.bin")
+        (target / f"{name}.gltf").unlink()
+        (target / "asset.gltf").write_text(json.dumps(gltf))
+        sources.append(target / "asset.gltf")
+    return sources
+
+
+def test_two_gltf_outputs_in_one_folder_share_no_file(models_dir, tmp_path):
+    first_source, second_source = _same_name_copies(models_dir, tmp_path)
+    out = tmp_path / "out"
+    first, second = out / "first.gltf", out / "second.gltf"
+    _with_marker(load(first_source), 1.0).save(first)
+    _with_marker(load(second_source), 2.0).save(second)
+    first_files, second_files = set(_external_uris(first)), set(_external_uris(second))
+    assert first_files and second_files and not first_files & second_files
+    assert all(uri.startswith("first") for uri in first_files) and all(u.startswith("second") for u in second_files)
+    assert sorted(p.name for p in out.iterdir()) == sorted(first_files | second_files | {first.name, second.name})
+    for source, output, value in ((first_source, first, 1.0), (second_source, second, 2.0)):
+        original, again = load(source), load(output)
+        for a, b in zip(_accessor_values(original), _accessor_values(again), strict=False):
+            assert np.array_equal(a, b)
+        assert _images(again) == _images(original)
+        assert all(np.all(p.attribute("_MARK") == value) for p in again.primitives())
+    reports = validator.validate_many([first_source, second_source, first, second])
+    assert validator.new_issues(reports[first_source], reports[first]) == []
+    assert validator.new_issues(reports[second_source], reports[second]) == []
+
+
+def test_gltf_output_never_replaces_a_file_it_does_not_own(models_dir, tmp_path, capsys):
+    from toonprep.errors import ToonprepError
+    from toonprep_cli.main import main
+
+    source = models_dir / "MorphPrimitivesTest" / "MorphPrimitivesTest.gltf"
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "hero_img0.jpg").write_bytes(b"someone else's picture")
+    with pytest.raises(ToonprepError, match="hero_img0.jpg.*exists and is not hero.gltf's own"):
+        load(source).save(out / "hero.gltf")
+    assert sorted(p.name for p in out.iterdir()) == ["hero_img0.jpg"]
+    assert (out / "hero_img0.jpg").read_bytes() == b"someone else's picture"
+    assert main(["build-adjacency", str(source), "-o", str(out / "hero.gltf")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and len(captured.err.strip().splitlines()) == 1 and "hero_img0.jpg" in captured.err
+    # its own files (those the previous hero.gltf references) it replaces; identical ones it leaves alone
+    (out / "hero_img0.jpg").unlink()
+    _with_marker(load(source), 1.0).save(out / "hero.gltf")
+    bin_stat = (out / "hero.bin").stat()
+    _with_marker(load(source), 2.0).save(out / "hero.gltf")
+    assert (out / "hero.bin").stat().st_ino == bin_stat.st_ino  # the same bytes: the same file, not rewritten
+    assert all(np.all(p.attribute("_MARK") == 2.0) for p in load(out / "hero.gltf").primitives())
+
+
+def test_in_place_gltf_rewrites_only_what_toonprep_changed(models_dir, tmp_path):
+    from toonprep_cli.main import main
+
+    folder = tmp_path / "asset"
+    _writable_copy(models_dir / "MorphPrimitivesTest", folder)
+    asset = folder / "MorphPrimitivesTest.gltf"
+    originals = {name: (folder / name).read_bytes() for name in ("MorphPrimitivesTest.bin", "uv_texture.jpg")}
+    inodes = {name: (folder / name).stat().st_ino for name in originals}
+    assert main(["bake-outline-normals", str(asset), "--in-place", "-q"]) == 0
+    assert main(["build-adjacency", str(asset), "--in-place", "-q"]) == 0
+    for name, data in originals.items():  # untouched external files: the same files, bit for bit
+        assert (folder / name).read_bytes() == data and (folder / name).stat().st_ino == inodes[name]
+    assert set(_external_uris(asset)) == {
+        "MorphPrimitivesTest.bin",
+        "uv_texture.jpg",
+        "MorphPrimitivesTest.toonprep.bin",
+    }
+    snapshot = {p.name: p.read_bytes() for p in folder.iterdir()}
+    assert main(["build-adjacency", str(asset), "--in-place", "-q"]) == 0  # a rerun changes nothing
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == snapshot
+    report = validator.validate(asset)
+    assert validator.new_issues(validator.validate(models_dir / "MorphPrimitivesTest" / asset.name), report) == []
+    # a stranger's file under toonprep's name is not replaced, even in place
+    other = tmp_path / "other"
+    _writable_copy(models_dir / "MorphPrimitivesTest", other)
+    (other / "MorphPrimitivesTest.toonprep.bin").write_bytes(b"not toonprep's")
+    assert main(["build-adjacency", str(other / asset.name), "--in-place", "-q"]) == 2
+    assert (other / "MorphPrimitivesTest.toonprep.bin").read_bytes() == b"not toonprep's"
+    assert (other / asset.name).read_bytes() == (models_dir / "MorphPrimitivesTest" / asset.name).read_bytes()
+
+
+@pytest.mark.parametrize("name", GLTF_CORPUS)
+def test_glb_from_gltf_embeds_buffers_and_images(name, models_dir, tmp_path):
+    source = models_dir / name
+    out_glb, out_gltf = tmp_path / "glb" / "asset.glb", tmp_path / "gltf" / "asset.gltf"
+    _with_marker(load(source), 0.5).save(out_glb)
+    _with_marker(load(source), 0.5).save(out_gltf)
+    assert sorted(p.name for p in out_glb.parent.iterdir()) == ["asset.glb"]  # self-contained
+    gltf, _ = container.parse_glb(out_glb.read_bytes())
+    assert all("uri" not in item for item in gltf.get("buffers", []) + gltf.get("images", []))
+    assert all("bufferView" in image and image["mimeType"] for image in gltf.get("images", []))
+    source_gltf = json.loads(source.read_text())
+    external_images = [i for i in source_gltf.get("images", []) if not i.get("uri", "data:").startswith("data:")]
+    assert len([u for u in _external_uris(out_gltf) if "_img" in u]) == len(external_images)  # .gltf: still external
+    original = load(source)
+    for output in (out_glb, out_gltf):
+        again = load(output)
+        assert _images(again) == _images(original)
+        for a, b in zip(_accessor_values(original), _accessor_values(again), strict=False):
+            assert np.array_equal(a, b)
+    reports = validator.validate_many([source, out_glb, out_gltf])
+    assert validator.new_issues(reports[source], reports[out_glb]) == []
+    assert validator.new_issues(reports[source], reports[out_gltf]) == []
+    again = load(out_glb)  # a .glb saved again as .glb: the same bytes (the embedded images are plain views now)
+    again.save(tmp_path / "again.glb")
+    assert (tmp_path / "again.glb").read_bytes() == out_glb.read_bytes()

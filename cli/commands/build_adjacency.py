@@ -107,6 +107,9 @@ def _check_sidecar(paths: list[Path], overwrite: bool) -> None:
     """Refuse to replace an existing sidecar file unless ``--overwrite``."""
     from toonprep.errors import ToonprepError
 
+    for path in paths:
+        if path.is_dir():
+            raise ToonprepError(f"cannot write sidecar file {str(path)!r}: it is a folder")
     existing = [path for path in paths if path.exists()]
     if existing and not overwrite:
         more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""

@@ -55,12 +55,12 @@ def write_files_atomic(files: Mapping[Path, bytes]) -> None:
             replaced.append(target)
     except OSError as err:
         _undo(replaced, backups)
-        _remove(temps.values(), created)
+        _remove([*temps.values(), *backups.values()], created)
         reason = err.strerror or str(err)
         raise ToonprepError(f"cannot write {str(current)!r}: {reason}") from None
     except BaseException:
         _undo(replaced, backups)
-        _remove(temps.values(), created)
+        _remove([*temps.values(), *backups.values()], created)
         raise
     _remove(backups.values(), [])
 
