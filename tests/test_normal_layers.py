@@ -1,0 +1,319 @@
+"""Normal edits as layers (toonprep.steps.normal_layers): paint survives a rerun of the edit under it, named
+edit-normals instances stack and rerun one at a time, an unnamed rerun says what it replaced, pipelines use ids.
+
+Oracles: NORMAL bytes of the files written by the real commands (paint replays a stroke file through the CLI), a
+fresh run of the same edit on the original file, scipy's Rotation for the carried-over paint, and the Khronos
+glTF-Validator on every output.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import validator
+from conftest import MODELS
+from scipy.spatial.transform import Rotation
+
+from toonprep.gltf import load
+from toonprep.gltf.build import add_mesh, new_document
+from toonprep.preview.paint import Brush, PaintSession, Stroke, save_strokes
+from toonprep.steps import edit_normals, transfer_normals
+from toonprep.steps.normal_layers import layers, reapply
+from toonprep_cli.main import main
+
+
+def model(name):
+    path = MODELS / name
+    if not path.is_file():
+        pytest.skip(f"real model {name} not found")
+    return path
+
+
+def normals(path, mesh=0):
+    return _normals(load(path), mesh)
+
+
+def _normals(doc, mesh=0):
+    prim = doc.json["meshes"][mesh]["primitives"][0]
+    return np.ascontiguousarray(doc.read_accessor(prim["attributes"]["NORMAL"]), dtype=np.float32)
+
+
+def run(*argv):
+    assert main([str(a) for a in argv] + ["-q"]) == 0, argv
+
+
+def turned_like(old_start, old_result, new_start):
+    """Independent oracle for a carried-over edit: scipy's rotation from rotvec (axis old x result, their angle)."""
+    a = old_start / np.linalg.norm(old_start, axis=1, keepdims=True)
+    b = old_result / np.linalg.norm(old_result, axis=1, keepdims=True)
+    axis = np.cross(a, b)
+    angle = np.arctan2(np.linalg.norm(axis, axis=1), np.einsum("ij,ij->i", a, b))
+    rotvec = axis / np.linalg.norm(axis, axis=1, keepdims=True) * angle[:, None]
+    return Rotation.from_rotvec(rotvec).apply(new_start / np.linalg.norm(new_start, axis=1, keepdims=True))
+
+
+def stroke_file(path, source, strokes):
+    """A stroke file as the paint window records it, with points picked from the session's world positions."""
+    session = PaintSession(load(source))
+    save_strokes(path, strokes(session))
+    return path
+
+
+def check_valid(*pairs):
+    reports = validator.validate_many([p for pair in pairs for p in pair])
+    for before, after in pairs:
+        assert validator.new_issues(reports[before], reports[after]) == [], after.name
+
+
+# ----------------------------------------------------------------------------------------------------- the kernel
+def test_reapply_keeps_bytes_where_it_must_and_turns_the_rest():
+    rng = np.random.default_rng(5)
+    n = 400
+    old_start = rng.normal(size=(n, 3)).astype(np.float32)
+    old_result = old_start.copy()
+    edited = np.arange(n) % 2 == 0
+    old_result[edited] = rng.normal(size=(edited.sum(), 3))
+    new_start = old_start.copy()
+    moved = np.arange(n) % 3 == 0
+    new_start[moved] = rng.normal(size=(moved.sum(), 3))
+    out = reapply(old_start, old_result, new_start)
+    assert out[~edited].tobytes() == new_start[~edited].tobytes()  # the layer did not touch these
+    assert out[edited & ~moved].tobytes() == old_result[edited & ~moved].tobytes()  # same start: same result
+    both = edited & moved
+    np.testing.assert_allclose(out[both], turned_like(old_start[both], old_result[both], new_start[both]), atol=2e-6)
+    # Opposite normals: a half turn, so the old start itself goes to its opposite.
+    a = np.array([[0.0, 0.0, 1.0]], np.float32)
+    np.testing.assert_allclose(reapply(a, -a, np.array([[0.0, 0.0, 2.0]], np.float32)), -a, atol=1e-7)
+
+
+# ---------------------------------------------------------------------------------------- paint over an edit
+def test_transfer_rerun_after_paint_keeps_the_paint_on_lee_perry_smith(tmp_path):
+    source = model("LeePerrySmith.glb")
+    doc = load(source)
+    prim = doc.primitives()[0]
+    head = (prim.positions[:, 1] > 0.6).astype(np.float32)  # the head mask (y up, the head is above y = 0.6)
+    prim.set_attribute("_MASK", head)
+    start = tmp_path / "start.glb"
+    doc.save(start)
+    transfer = ["--proxy", "ellipsoid", "--mask", "_MASK", "--mask-threshold", "0.5"]
+    first, painted, rerun, fresh = (tmp_path / f"{n}.glb" for n in ("first", "painted", "rerun", "fresh"))
+    run("transfer-normals", start, "-o", first, *transfer)
+
+    def strokes(session):
+        p = session.positions
+        face = tuple(p[np.argmax(p[:, 2] + p[:, 1])])  # on the head, inside the mask
+        chest = tuple(p[np.argmin(np.abs(p[:, 1] + 2.0) + np.abs(p[:, 0]) - p[:, 2])])  # far below it
+        radius = 0.15 * session.bound_radius
+        return [Stroke(Brush("toward", radius, 0.8, (0.0, 1.0, 0.0)), (face, chest)),
+                Stroke(Brush("smooth", radius, 0.7), (chest,))]
+
+    record = stroke_file(tmp_path / "strokes.json", first, strokes)
+    run("paint", first, "-o", painted, "--strokes", record)
+    run("transfer-normals", painted, "-o", rerun, *transfer, "--factor", "0.5")
+    run("transfer-normals", start, "-o", fresh, *transfer, "--factor", "0.5")
+
+    original, a, b, c, f = (normals(p) for p in (start, first, painted, rerun, fresh))
+    inside = head > 0.0
+    paint = (b != a).any(axis=1)
+    assert paint[inside].sum() > 50 and paint[~inside].sum() > 50  # the strokes reach both sides of the mask
+    # Outside the mask: painted vertices keep their painted bytes, the rest their original bytes.
+    assert c[paint & ~inside].tobytes() == b[paint & ~inside].tobytes()
+    assert c[~paint & ~inside].tobytes() == original[~paint & ~inside].tobytes()
+    # Inside, unpainted: exactly the weaker transfer; painted: the paint's turn carried onto it.
+    assert c[~paint & inside].tobytes() == f[~paint & inside].tobytes()
+    carried = paint & inside & (f != a).any(axis=1)
+    np.testing.assert_allclose(c[carried], turned_like(a[carried], b[carried], f[carried]), atol=2e-6)
+    stack = load(rerun).primitives()[0]
+    assert [layer.key for layer in layers(stack)] == ["transfer-normals", "paint"]
+    assert [s["name"] for s in load(rerun).recorded_steps()] == ["paint", "transfer-normals"]
+    check_valid((source, first), (source, painted), (source, rerun))
+
+
+def test_edit_rerun_on_a_skinned_model_keeps_paint_outside_its_mask(tmp_path):
+    source = model("CesiumMan.glb")
+    edit = ["radial", "--mask", "joint:Skeleton_neck_joint_1,Skeleton_neck_joint_2", "--mask-threshold", "0.5"]
+    first, painted, rerun = (tmp_path / f"{n}.glb" for n in ("first", "painted", "rerun"))
+    run("edit-normals", source, "-o", first, *edit)
+
+    def strokes(session):
+        p = session.positions
+        low = tuple(p[np.argmin(p[:, 1])])  # a foot: far from the neck joints (CesiumMan stands along +y)
+        return [Stroke(Brush("toward", 0.3 * session.bound_radius, 1.0, (1.0, 0.0, 0.0)), (low,))]
+
+    run("paint", first, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", first, strokes))
+    run("edit-normals", painted, "-o", rerun, *edit, "--center", "0,0,1.4")
+    a, b, c = normals(first), normals(painted), normals(rerun)
+    paint = (b != a).any(axis=1)
+    edited = (c != b).any(axis=1)
+    assert paint.sum() > 20 and edited.sum() > 20 and not (paint & edited).any()
+    assert c[paint].tobytes() == b[paint].tobytes()
+    before, after = load(source), load(rerun)
+    for key in ("nodes", "skins", "animations", "materials", "images"):
+        assert before.json.get(key) == after.json.get(key), key
+    old, new = before.primitives()[0], after.primitives()[0]
+    for name in old.attributes:
+        if name != "NORMAL":
+            assert old.attribute(name).tobytes() == new.attribute(name).tobytes(), name
+    check_valid((source, rerun))
+
+
+def test_paint_first_then_an_edit_and_its_rerun_keep_the_paint_under_it(tmp_path):
+    source = model("Duck.glb")
+    painted, edited, rerun = (tmp_path / f"{n}.glb" for n in ("painted", "edited", "rerun"))
+
+    def strokes(session):
+        p = session.positions
+        tail = tuple(p[np.argmin(p[:, 0])])
+        return [Stroke(Brush("toward", 0.2 * session.bound_radius, 0.9, (0.0, 0.0, 1.0)), (tail,))]
+
+    run("paint", source, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", source, strokes))
+    x = load(source).primitives()[0].positions[:, 0]
+    doc = load(painted)
+    doc.primitives()[0].set_attribute("_RIGHT", (x > 40.0).astype(np.float32))  # the other end of the duck
+    doc.save(painted)
+    run("edit-normals", painted, "-o", edited, "smooth", "5", "--mask", "_RIGHT")
+    run("edit-normals", edited, "-o", rerun, "smooth", "2", "--mask", "_RIGHT")
+    original, b, c = normals(source), normals(painted), normals(rerun)
+    paint = (b != original).any(axis=1)
+    assert paint.sum() > 20 and c[paint].tobytes() == b[paint].tobytes()
+    assert [layer.key for layer in layers(load(rerun).primitives()[0])] == ["paint", "edit-normals"]
+    check_valid((source, rerun))
+
+
+def test_a_second_paint_session_extends_the_top_paint_layer_and_after_an_edit_starts_a_new_one(tmp_path):
+    doc = new_document("test")
+    positions, faces = _ball()
+    add_mesh(doc, "Ball", {"POSITION": positions, "NORMAL": positions}, faces)
+    session = PaintSession(doc)
+    session.apply(Stroke(Brush("toward", 0.5, 1.0, (0.0, 1.0, 0.0)), ((0.0, 1.0, 0.0),)))
+    session.write()
+    session = PaintSession(doc)
+    session.apply(Stroke(Brush("toward", 0.5, 1.0, (1.0, 0.0, 0.0)), ((1.0, 0.0, 0.0),)))
+    session.write()
+    prim = doc.primitives()[0]
+    assert [(layer.key, layer.start) for layer in layers(prim)] == [("paint", 1)]  # starts from the original NORMAL
+    edit_normals.apply(doc, edit_normals.Options(operation="align", axis=(0, 0, 1), factor=0.3))
+    session = PaintSession(doc)
+    session.apply(Stroke(Brush("toward", 0.5, 1.0, (0.0, -1.0, 0.0)), ((0.0, -1.0, 0.0),)))
+    session.write()
+    assert [layer.key for layer in layers(prim)] == ["paint", "edit-normals", "paint:2"]
+
+
+def _ball():
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(2)
+    return np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces)
+
+
+# ------------------------------------------------------------------------------------------- named instances
+def test_named_edits_stack_and_rerun_one_at_a_time(tmp_path, capsys):
+    source = model("LeePerrySmith.glb")
+    up, side, again, fresh_up = (tmp_path / f"{n}.glb" for n in ("up", "side", "again", "fresh"))
+    run("edit-normals", source, "-o", up, "align", "0,1,0", "--factor", "0.4", "--as", "up")
+    run("edit-normals", up, "-o", side, "flatten", "1,0,0", "--factor", "0.5", "--as", "side")
+    run("edit-normals", side, "-o", again, "align", "0,1,0", "--factor", "0.2", "--as", "up")
+    run("edit-normals", source, "-o", fresh_up, "align", "0,1,0", "--factor", "0.2", "--as", "up")
+    doc = load(again)
+    entries = [(s["name"], s.get("id"), s["options"]["factor"]) for s in doc.recorded_steps()]
+    assert entries == [("edit-normals", "side", 0.5), ("edit-normals", "up", 0.2)]
+    assert [layer.key for layer in layers(doc.primitives()[0])] == ["edit-normals:up", "edit-normals:side"]
+    # The rerun replaced only "up": rerunning "side" on top of the new "up" is the pipeline run fresh.
+    final, fresh = tmp_path / "final.glb", tmp_path / "fresh_final.glb"
+    run("edit-normals", again, "-o", final, "flatten", "1,0,0", "--factor", "0.5", "--as", "side")
+    run("edit-normals", fresh_up, "-o", fresh, "flatten", "1,0,0", "--factor", "0.5", "--as", "side")
+    assert normals(final).tobytes() == normals(fresh).tobytes()
+    # Unnamed: a second edit with other options replaces the first and says what it replaced.
+    one, two = tmp_path / "one.glb", tmp_path / "two.glb"
+    run("edit-normals", source, "-o", one, "radial")
+    capsys.readouterr()
+    assert main(["edit-normals", str(one), "-o", str(two), "smooth", "3"]) == 0
+    err = capsys.readouterr().err
+    assert "replaced the earlier unnamed edit-normals" in err and 'operation "radial"' in err and "--as" in err
+    assert main(["edit-normals", str(two), "--in-place", "smooth", "3"]) == 0  # the same edit again: no warning
+    assert "replaced" not in capsys.readouterr().err
+    assert main(["edit-normals", str(one), "-o", str(two), "smooth", "--as", "a b"]) == 2
+    check_valid((source, again), (source, final))
+
+
+def test_pipeline_ids_stack_like_the_command_line(tmp_path):
+    source = model("Duck.glb")
+    pipeline = tmp_path / "p.toml"
+    pipeline.write_text('[[step]]\nname = "edit-normals"\nid = "up"\noperation = "align"\naxis = [0, 1, 0]\n'
+                        'factor = 0.4\n\n[[step]]\nname = "transfer-normals"\nproxy = "sphere"\nfactor = 0.5\n\n'
+                        '[[step]]\nname = "edit-normals"\nid = "side"\noperation = "flatten"\naxis = [1, 0, 0]\n')
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "duck.glb").write_bytes(source.read_bytes())
+    run("run", pipeline, tmp_path / "in", "-o", tmp_path / "out")
+    by_hand = [tmp_path / f"{n}.glb" for n in range(3)]
+    run("edit-normals", source, "-o", by_hand[0], "align", "0,1,0", "--factor", "0.4", "--as", "up")
+    run("transfer-normals", by_hand[0], "-o", by_hand[1], "--proxy", "sphere", "--factor", "0.5")
+    run("edit-normals", by_hand[1], "-o", by_hand[2], "flatten", "1,0,0", "--as", "side")
+    out = tmp_path / "out" / "duck.glb"
+    assert normals(out).tobytes() == normals(by_hand[2]).tobytes()
+    assert [(s["name"], s.get("id")) for s in load(out).recorded_steps()] == [
+        ("edit-normals", "up"), ("transfer-normals", None), ("edit-normals", "side")]
+    again = tmp_path / "again"
+    run("run", pipeline, tmp_path / "out", "-o", again)  # the pipeline over its own output: the same NORMAL
+    assert normals(again / "duck.glb").tobytes() == normals(out).tobytes()
+    pipeline.write_text('[[step]]\nname = "edit-normals"\noperation = "radial"\n\n'
+                        '[[step]]\nname = "edit-normals"\noperation = "smooth"\n')
+    assert main(["run", str(pipeline), str(tmp_path / "in"), "-o", str(tmp_path / "bad"), "-q"]) == 2
+    check_valid((source, out))
+
+
+def test_removing_a_layer_reapplies_the_ones_above_and_restores_the_original_bytes(tmp_path):
+    positions, faces = _ball()
+    rng = np.random.default_rng(2)
+    doc = new_document("test")
+    for name, offset in (("Head", 0.0), ("Body", 3.0)):
+        stored = rng.normal(size=positions.shape).astype(np.float32)
+        add_mesh(doc, name, {"POSITION": positions + offset, "NORMAL": stored / np.linalg.norm(stored, axis=1,
+                                                                                                keepdims=True)}, faces)
+    path = tmp_path / "two.glb"
+    doc.save(path)
+    doc = load(path)
+    original = [_normals(doc, 0).copy(), _normals(doc, 1).copy()]
+    transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=1, id="t"))
+    edit_normals.apply(doc, edit_normals.Options(operation="align", axis=(0, 1, 0), factor=0.3, mesh=("Body",)))
+    transferred = _normals(doc, 0).copy()
+    session = PaintSession(doc)
+    session.apply(Stroke(Brush("toward", 0.6, 1.0, (1.0, 0.0, 0.0)), ((0.0, 1.0, 0.0),)))  # the head's top only
+    session.write()
+    painted = _normals(doc, 0).copy()
+    paint = (painted != transferred).any(axis=1)
+    report = transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(3, 3, 3), radius=1,
+                                                                  mesh=("Body",), id="t"))
+    assert report["primitives"][0]["restored"] is True
+    head = doc.primitives()[0]
+    assert [layer.key for layer in layers(head)] == ["paint"]
+    assert 0 < paint.sum() < len(paint)
+    assert _normals(doc, 0)[~paint].tobytes() == original[0][~paint].tobytes()  # unpainted: the original bytes
+    np.testing.assert_allclose(_normals(doc, 0)[paint], turned_like(transferred[paint], painted[paint],
+                                                                    original[0][paint]), atol=2e-6)
+    # And with the paint gone too the head is its old self: its NORMAL accessor, no toonprep extras.
+    doc2 = load(path)
+    transfer_normals.apply(doc2, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=1))
+    with pytest.warns(UserWarning, match="replaced the earlier unnamed transfer-normals"):
+        transfer_normals.apply(doc2, transfer_normals.Options(proxy="sphere", center=(3, 3, 3), radius=1,
+                                                              mesh=("Body",)))
+    assert "extras" not in doc2.json["meshes"][0]["primitives"][0]
+    assert _normals(doc2, 0).tobytes() == original[0].tobytes()
+
+
+def test_entries_written_before_layers_had_places_still_stack(tmp_path):
+    positions, faces = _ball()
+    doc = new_document("test")
+    add_mesh(doc, "Ball", {"POSITION": positions, "NORMAL": positions}, faces)
+    transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=2, factor=0.5))
+    edit_normals.apply(doc, edit_normals.Options(operation="align", axis=(0, 1, 0), factor=0.5))
+    entries = doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]
+    for entry in entries.values():
+        del entry["layer"]  # the old format: {"accessor": i}, ordered by the recorded steps
+    before = _normals(doc).copy()
+    assert [layer.key for layer in layers(doc.primitives()[0])] == ["transfer-normals", "edit-normals"]
+    transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=2, factor=0.5))
+    assert _normals(doc).tobytes() == before.tobytes()
+    assert json.dumps(entries, sort_keys=True).count('"accessor"') == 2
