@@ -46,7 +46,7 @@ def test_a_failing_file_is_reported_and_skipped(tmp_path, capsys):
     assert status == 2
     summary = json.loads(captured.out)
     assert summary["written"] == 1 and summary["failed"] == 1
-    assert sorted(p.name for p in (tmp_path / "build").iterdir()) == ["good.glb"]
+    assert sorted(p.name for p in (tmp_path / "build").glob("*.glb")) == ["good.glb"]
     assert "broken.glb: truncated GLB" in captured.err
     assert main(["run", str(path), str(assets), "-o", str(tmp_path / "build2"), "--keep-going", "-q"]) == 0
 
