@@ -142,3 +142,39 @@ def test_progress_bar_shows_on_a_terminal(tmp_path):
     assert os.waitstatus_to_exitcode(status) == 0
     assert "files" in text and "\x1b[" in text  # the bar's description and terminal control codes
     assert (tmp_path / "out" / "a.glb").is_file()
+
+
+def test_the_result_is_told_only_once_the_output_is_in_place(tmp_path, capsys):
+    """On success the summary comes, then the path; when writing fails neither is printed (only the error)."""
+    from toonprep.demo import demo_document
+
+    demo_document().save(tmp_path / "robot.glb")
+    assert main(["extract-edges", str(tmp_path / "robot.glb"), "-o", str(tmp_path / "out.glb")]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].startswith("edges of ") and lines[-1] == str(tmp_path / "out.glb")
+    (tmp_path / "taken.toonprep.bin").mkdir()  # a folder where the .gltf output's own file must go
+    assert main(["extract-edges", str(tmp_path / "robot.glb"), "-o", str(tmp_path / "taken.gltf")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and len(captured.err.strip().splitlines()) == 1
+    assert "taken.toonprep.bin" in captured.err and not (tmp_path / "taken.gltf").exists()
+
+
+@pytest.mark.parametrize(
+    ("error", "status", "start"),
+    [
+        (PermissionError(13, "Permission denied", "/some/file"), 2, "toonprep: error: '/some/file': Permission denied"),
+        (OSError(28, "No space left on device"), 2, "toonprep: error: No space left on device"),
+        (OSError(5, "Input/output error", "/x"), 1, "toonprep: internal error: OSError"),
+    ],
+)
+def test_a_system_refusal_that_escapes_a_command_is_one_line(error, status, start, monkeypatch, capsys):
+    """The safety net in main: an OSError the machine caused (not a bug) is exit 2; any other stays internal."""
+    from toonprep_cli.commands import inspect
+
+    def fail(args, ui):
+        raise error
+
+    monkeypatch.setattr(inspect, "run", fail)
+    assert main(["inspect", "x.glb"]) == status
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(start)
