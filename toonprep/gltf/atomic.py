@@ -2,11 +2,14 @@
 
 Contract: the files are either all in place with their new bytes, or none is changed and nothing is left behind.
 
-1. Every file is first written to a temporary file beside its target (``.<name>.<random>.tmp``) and flushed to disk
-   (``fsync``), so a full disk or a quota shows up here, while nothing visible has changed.
+1. Every file is first written to a temporary file beside its target (``.<name>.<random>.tmp``) and closed, so a
+   full disk, a quota or a size limit shows up here (``write`` or, on network file systems, ``close``), while
+   nothing visible has changed. There is no ``fsync``: a killed process never leaves half a file either way, and
+   syncing made a 200 MB output 7 times slower to write here (2.1 s instead of 0.3 s); only a power cut in the
+   seconds after a write is left to the file system (ext4, by default, flushes a file renamed over another first).
 2. Only then are the temporary files renamed onto their targets, in the order given (give the file that references
-   the others last: a reader never sees a .gltf whose .bin is not there yet). An existing target is first hard-linked
-   to a backup name, so that if a later rename fails the earlier ones are undone.
+   the others last: a reader never sees a .gltf whose .bin is not there yet). With several files, an existing target
+   is first hard-linked to a backup name, so that if a later rename fails the earlier ones are undone.
 3. On any failure every temporary file, backup and folder this call created is removed, and the fault becomes one
    :class:`~toonprep.errors.ToonprepError` naming the path and the reason (``cannot write 'out/a.glb': No space left
    on device``).
@@ -89,8 +92,6 @@ def _write_temp(target: Path, data: bytes) -> str:
     try:
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
-            stream.flush()
-            os.fsync(stream.fileno())
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(temp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs get the usual permissions
