@@ -154,7 +154,7 @@ class DaskExecutor:
         except BaseException:
             self.close()
             raise
-        workers = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        workers = len(self.client.nthreads())
         self.description = f"dask scheduler {self.client.scheduler.address} ({workers} workers)"
 
     def map(self, fn: Callable[[AssetTask], dict[str, Any]], tasks: list[AssetTask]) -> Iterator[dict[str, Any]]:
