@@ -105,8 +105,17 @@ async function main() {
     const page = context.pages()[0] || (await context.newPage());
     page.on('console', (msg) => result.console.push({ type: msg.type(), text: msg.text() }));
     page.on('pageerror', (err) => result.page_errors.push(String(err && err.stack ? err.stack : err)));
-    page.on('requestfailed', (req) => result.failed.push(`${req.url()} ${req.failure() ? req.failure().errorText : ''}`));
-    page.on('response', (res) => { if (res.status() >= 400) result.failed.push(`${res.url()} HTTP ${res.status()}`); });
+    // A body read to the end through a stream (three's FileLoader) can still end as ERR_ABORTED once the
+    // response arrived: only requests that never got a response, or got an HTTP error, count as failed.
+    const answered = new Set();
+    page.on('response', (res) => {
+      if (res.status() >= 400) result.failed.push(`${res.url()} HTTP ${res.status()}`);
+      else answered.add(res.request());
+    });
+    page.on('requestfailed', (req) => {
+      const text = req.failure() ? req.failure().errorText : '';
+      if (!(answered.has(req) && text === 'net::ERR_ABORTED')) result.failed.push(`${req.url()} ${text}`);
+    });
     await page.goto(job.url, { waitUntil: 'load', timeout: job.timeout_ms || 30000 });
     for (const action of job.actions || []) await runAction(page, action, job, result);
   } catch (err) {
