@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import trimesh
 import validator
+from conftest import MODELS
 from meshes import split_cube
 from scipy import ndimage
 
@@ -187,6 +188,81 @@ def test_fitted_ellipsoid_and_reported_parameters():
     np.testing.assert_allclose(normals_of(doc), gradient, atol=2e-3)
 
 
+def rotated_ellipsoid_document():
+    """Points on an ellipsoid turned by a known rotation (not axis-aligned), and that rotation's matrix."""
+    from scipy.spatial.transform import Rotation
+
+    radii, center = np.array([0.9, 0.6, 0.4]), np.array([0.1, 0.2, 0.3])
+    matrix = Rotation.from_euler("xyz", [25.0, -40.0, 70.0], degrees=True).as_matrix()
+    positions, triangles = sphere_mesh(subdivisions=3, noise=0.0)
+    positions = ((positions * radii) @ matrix.T + center).astype(np.float32)
+    return document(("Head", positions, triangles)), matrix
+
+
+def test_the_reported_fit_given_back_as_options_is_the_same_proxy(tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    doc, matrix = rotated_ellipsoid_document()
+    path = tmp_path / "in.glb"
+    doc.save(path)
+    fitted = load(path)
+    proxy = transfer_normals.apply(fitted, Options(proxy="ellipsoid"))["proxy"]
+    assert proxy["fitted"] is True and len(proxy["rotation"]) == 3
+    # The angles are --rotation's: XYZ Euler degrees (scipy "xyz", fixed axes), the matrix the same orientation.
+    np.testing.assert_allclose(Rotation.from_euler("xyz", proxy["rotation"], degrees=True).as_matrix(),
+                               proxy["rotation_matrix"], atol=1e-12)
+    axes = np.abs(np.asarray(proxy["rotation_matrix"]).T @ matrix)  # the fitted axes are the true ones, any order
+    np.testing.assert_allclose(np.sort(axes, axis=1)[:, -1], 1.0, atol=1e-4)
+    pinned = load(path)
+    again = transfer_normals.apply(pinned, Options(proxy="ellipsoid", center=tuple(proxy["center"]),
+                                                   radii=tuple(proxy["radii"]), rotation=tuple(proxy["rotation"])))
+    assert again["proxy"]["fitted"] is False
+    assert normals_of(pinned).tobytes() == normals_of(fitted).tobytes()
+    box = transfer_normals.apply(load(path), Options(proxy="box"))["proxy"]
+    box_doc = load(path)
+    transfer_normals.apply(box_doc, Options(proxy="box", center=tuple(box["center"]), radii=tuple(box["radii"]),
+                                            rotation=tuple(box["rotation"])))
+    fitted_box = load(path)
+    transfer_normals.apply(fitted_box, Options(proxy="box"))
+    assert normals_of(box_doc).tobytes() == normals_of(fitted_box).tobytes()
+
+
+def test_fit_given_values_override_it_and_fit_brings_the_orientation():
+    doc, _ = rotated_ellipsoid_document()
+    pure = transfer_normals.apply(doc, Options(proxy="ellipsoid"))["proxy"]
+    doc, _ = rotated_ellipsoid_document()
+    radii = transfer_normals.apply(doc, Options(proxy="ellipsoid", radii=(1.0, 2.0, 3.0)))["proxy"]
+    assert radii["radii"] == [1.0, 2.0, 3.0] and radii["fitted"] is True
+    np.testing.assert_array_equal(radii["center"], pure["center"])
+    np.testing.assert_array_equal(radii["rotation"], pure["rotation"])
+    given = {"center": (0.1, 0.2, 0.3), "radii": (0.9, 0.6, 0.4)}
+    doc, _ = rotated_ellipsoid_document()
+    unfitted = transfer_normals.apply(doc, Options(proxy="ellipsoid", **given))["proxy"]
+    assert unfitted["fitted"] is False and unfitted["rotation"] == [0.0, 0.0, 0.0]  # axis-aligned without --fit
+    doc, _ = rotated_ellipsoid_document()
+    refit = transfer_normals.apply(doc, Options(proxy="ellipsoid", fit=True, **given))["proxy"]
+    assert refit["fitted"] is True and refit["radii"] == [0.9, 0.6, 0.4] and refit["center"] == [0.1, 0.2, 0.3]
+    np.testing.assert_array_equal(refit["rotation"], pure["rotation"])  # --fit: the orientation is the fit's
+
+
+def test_cli_prints_the_fit_as_options_that_pin_it(tmp_path, capsys):
+    source = MODELS / "LeePerrySmith.glb"
+    if not source.is_file():
+        pytest.skip("LeePerrySmith.glb not found")
+    fitted, pinned, exact = tmp_path / "fitted.glb", tmp_path / "pinned.glb", tmp_path / "exact.glb"
+    assert main(["transfer-normals", str(source), "-o", str(fitted), "--proxy", "ellipsoid", "--fit"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("fitted ellipsoid: "))
+    printed = line.removeprefix("fitted ellipsoid: ").split()
+    assert [arg.partition("=")[0] for arg in printed] == ["--center", "--radii", "--rotation"]
+    assert main(["transfer-normals", str(source), "-o", str(pinned), "--proxy", "ellipsoid", *printed, "-q"]) == 0
+    np.testing.assert_allclose(normals_of(load(pinned)), normals_of(load(fitted)), atol=1e-6)
+    assert main(["transfer-normals", str(source), "-o", str(tmp_path / "j.glb"), "--fit", "--json"]) == 0
+    proxy = json.loads(capsys.readouterr().out)["proxy"]
+    exact_args = [f"--{k}={','.join(repr(v) for v in proxy[k])}" for k in ("center", "radii", "rotation")]
+    assert main(["transfer-normals", str(source), "-o", str(exact), *exact_args, "-q"]) == 0
+    assert normals_of(load(exact)).tobytes() == normals_of(load(fitted)).tobytes()
+
+
 def write_proxy(path, translation=None):
     mesh = trimesh.creation.icosphere(6)
     doc = new_document("proxy")
@@ -237,7 +313,8 @@ def test_smoothed_proxy_removes_bumps():
 
     assert error(normals_of(doc)) < 0.5 * error(vertex_normals(positions, triangles))
     assert report["proxy"] == {"type": "smoothed", "iterations": 30}
-    assert doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]["transfer-normals"] == {"accessor": None, "layer": 0}
+    entry = doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]["transfer-normals"]
+    assert entry == {"accessor": None, "layer": 0}
 
 
 def test_keep_sharp_and_projected_mapping():
