@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from toonprep.errors import ToonprepError
-from toonprep.geometry.tangents import from_tangent_space, generate_tangents, to_tangent_space
+from toonprep.geometry.tangents import basis_tangents, from_tangent_space, generate_tangents, to_tangent_space
 
 MODELS = Path("/work/shared/models")
 
@@ -188,3 +189,58 @@ def test_bad_input_is_refused():
         generate_tangents(positions, normals * np.nan, uvs, triangles)
     with pytest.raises(ToonprepError):
         to_tangent_space(np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+# ------------------------------------------------------------------------------------- frame from the normal alone
+def duff_frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Duff et al. 2017, listing 3, written out per vector in plain Python (the reference for the vectorised one)."""
+    x, y, z = (float(c) for c in n)
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    return np.array([1.0 + sign * x * x * a, sign * b, -sign * x]), np.array([b, sign + y * y * a, -y])
+
+
+@settings(max_examples=300, deadline=None)
+@given(arrays(np.float64, (3,), elements=st.floats(-1e3, 1e3)))
+def test_basis_tangents_give_duffs_right_handed_orthonormal_frame(v):
+    length = np.linalg.norm(v)
+    n = v / length if length > 0 else np.array([0.0, 0.0, 1.0])
+    tangent = basis_tangents(v[None, :])[0].astype(np.float64)
+    t_ref, b_ref = duff_frame(n)
+    np.testing.assert_allclose(tangent[:3], t_ref, atol=1e-6)
+    assert tangent[3] == 1.0
+    bitangent = np.cross(n, tangent[:3]) * tangent[3]  # what shaders build
+    np.testing.assert_allclose(bitangent, b_ref, atol=1e-6)
+    assert abs(np.linalg.norm(tangent[:3]) - 1) < 1e-6 and abs(tangent[:3] @ n) < 1e-6
+    assert np.linalg.det(np.stack([tangent[:3], bitangent, n])) > 0.999
+
+
+def test_basis_tangents_at_the_poles_zero_normals_and_signed_zero():
+    normals = np.array([[0, 0, 1], [0, 0, -1], [0, 0, -0.0], [0, 0, 0], [-0.0, -0.0, -0.0], [1e-30, 0, -1]])
+    tangents = basis_tangents(normals)
+    assert np.isfinite(tangents).all()
+    np.testing.assert_allclose(np.linalg.norm(tangents[:, :3], axis=1), 1.0, atol=1e-7)
+    np.testing.assert_array_equal(tangents[3], [1, 0, 0, 1])  # a zero normal is +Z, as in to_tangent_space
+    frame = np.cross(np.array([[0, 0, 1], [0, 0, -1]], float), tangents[:2, :3])
+    assert (np.abs(frame).sum(axis=1) > 0.99).all()
+
+
+def test_basis_tangents_are_a_function_of_the_normal_and_round_trip_through_the_shader_frame():
+    rng = np.random.default_rng(3)
+    normals = rng.normal(size=(5000, 3)).astype(np.float32)
+    shuffled = rng.permutation(len(normals))
+    np.testing.assert_array_equal(basis_tangents(normals)[shuffled], basis_tangents(normals[shuffled]))
+    doubled = np.concatenate([normals, normals * 3.0])  # same direction, other length: same frame
+    tangents = basis_tangents(doubled)
+    np.testing.assert_allclose(tangents[:5000], tangents[5000:], atol=1e-7)
+    vectors = rng.normal(size=(5000, 3))
+    local = to_tangent_space(vectors, normals, tangents[:5000])
+    np.testing.assert_allclose(from_tangent_space(local, normals, tangents[:5000]), vectors, rtol=1e-4, atol=1e-4)
+
+
+def test_basis_tangents_refuse_bad_input():
+    with pytest.raises(ToonprepError, match="shape"):
+        basis_tangents(np.zeros((4, 2)))
+    with pytest.raises(ToonprepError, match="NaN"):
+        basis_tangents(np.array([[np.nan, 0, 1]]))

@@ -33,8 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where.add_argument(
         "--preset",
         choices=("liltoon", "unity-uv", "tangent", "threejs"),
-        help="engine convention: liltoon = COLOR_0 rgb tangent space unorm8, alpha = width (1); unity-uv = "
-        "TEXCOORD_3 octahedral float, tangent space; tangent = TANGENT.xyz object space; threejs = _OUTLINE_NORMAL "
+        help="engine convention: liltoon = COLOR_0 rgb tangent space unorm8, alpha = width (kept where it holds a "
+        "width painted by toonprep paint or baked earlier, else 1); unity-uv = TEXCOORD_3 octahedral float, tangent "
+        "space (adds missing lower TEXCOORD sets); tangent = TANGENT.xyz object space; threejs = _OUTLINE_NORMAL "
         "float object space (the default). Explicit options override the preset",
     )
     where.add_argument(
@@ -48,7 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--space",
         choices=("object", "tangent"),
         help="object (default for attribute/tangent) or tangent, relative to the vertex's TANGENT frame (default "
-        "for color/uv; TANGENT is generated MikkTSpace-style from NORMAL and TEXCOORD when missing)",
+        "for color/uv; without TANGENT one is generated MikkTSpace-style from NORMAL and TEXCOORD, or from NORMAL "
+        "alone when there is no TEXCOORD, and written)",
     )
     where.add_argument(
         "--encoding",
@@ -60,12 +62,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--width",
         metavar="SOURCE",
         help="outline-width mask for COLOR alpha: a number in [0, 1] (1 = full width), or a channel to copy: "
-        "color.r, color:1.a, _WIDTH, _WIDTH.x (default: keep the channel's alpha, else 1)",
+        "color.r, color:1.a, _WIDTH, _WIDTH.x (default: keep an alpha toonprep painted or baked, else the preset's "
+        "width, else the channel's alpha, else 1)",
     )
     where.add_argument(
         "--overwrite",
         action="store_true",
-        help="allow replacing a channel that holds data toonprep did not write (vertex colours, used UVs, TANGENT)",
+        help="allow replacing a channel that holds data toonprep did not write (vertex colours, used UVs, TANGENT); "
+        "the replaced data is kept in the file and comes back when the bake is redone to another target",
+    )
+    where.add_argument(
+        "--next-free",
+        action="store_true",
+        help="when the COLOR/TEXCOORD target holds data, store in the next free set of that kind instead (and say "
+        "so) rather than stop",
+    )
+    where.add_argument(
+        "--fill-sets",
+        action="store_true",
+        default=None,
+        help="allow color:N / uv:N beyond the next free set by adding the missing lower sets (COLOR white, TEXCOORD "
+        "zero); without it such a target is refused (the unity-uv preset sets it)",
     )
     how = parser.add_argument_group("how the outline normal is computed")
     how.add_argument(
@@ -112,6 +129,8 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         weld_tolerance=args.weld_tolerance,
         morph_targets=not args.no_morph_targets,
         overwrite=args.overwrite,
+        next_free=args.next_free,
+        fill_sets=args.fill_sets,
     )
     step.plan_of(options)  # refuse bad options before reading the file
     output_path(args)

@@ -4,7 +4,7 @@ float3 OctahedralDecode(float2 e)
 {
     float3 v = float3(e, 1 - abs(e.x) - abs(e.y));
     float t = saturate(-v.z);
-    v.xy += v.xy >= 0 ? -t : t;                                     // = (1 - |v.yx|) * sign(v.xy) below the equator
+    v.xy += (1 - 2 * step(0, v.xy)) * t;                            // = (1 - |v.yx|) * sign(v.xy) below the equator
     return normalize(v);
 }
 float3 OutlineDirectionUV3(float3 normalOS, float4 tangentOS, float2 uv3)

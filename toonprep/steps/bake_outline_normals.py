@@ -54,12 +54,10 @@ from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals,
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
+from toonprep.preview.paint import PAINT_MASKS
 
 NAME = "bake-outline-normals"
 RECORD = "outline_normals"
-#: Where ``toonprep paint`` lists the mask channels it painted in a primitive (``extras.toonprep.paint_masks``):
-#: ``{attribute: {"components": "a", "created": bool}}``.
-PAINT_RECORD = "paint_masks"
 SCOPES = ("primitive", "mesh", "scene")
 TARGETS = ("attribute", "tangent", "color", "uv")
 SPACES = ("object", "tangent")
@@ -281,7 +279,15 @@ def _kept(prim: Primitive) -> dict[str, dict[str, Any]]:
     owned = extras.get("toonprep") if isinstance(extras, dict) else None
     if not isinstance(owned, dict):
         return {}
-    return {k: v for k, v in owned.items() if k.startswith(_ORIGINAL) and isinstance(v, dict)}
+    accessors, targets = len(prim.doc.json.get("accessors", [])), prim.target_count
+
+    def whole(v: Any) -> bool:  # an entry another tool damaged is ignored, not followed
+        index, target = v.get("accessor"), v.get("target", 0)
+        return (isinstance(index, int) and 0 <= index < accessors and isinstance(v.get("channel"), str)
+                and isinstance(v.get("position"), int) and isinstance(target, int)
+                and 0 <= target < max(targets, 1) and ("target" not in v or target < targets))
+
+    return {k: v for k, v in owned.items() if k.startswith(_ORIGINAL) and isinstance(v, dict) and whole(v)}
 
 
 _ORIGINAL = f"{RECORD}.original."
@@ -293,9 +299,9 @@ def _restored(prim: Primitive) -> tuple[dict[str, int], list[dict[str, int]]]:
     ours = set(record.get("channels", []))
     attributes = {k: v for k, v in prim.attributes.items() if k not in ours}
     targets = [{k: v for k, v in t.items() if k not in ours} for t in prim.json.get("targets", [])]
-    for entry in _kept(prim).values():
+    for entry in sorted(_kept(prim).values(), key=lambda e: e["position"]):
         holder = attributes if "target" not in entry else targets[entry["target"]]
-        holder[entry["channel"]] = entry["accessor"]
+        _insert(holder, entry["position"], entry["channel"], entry["accessor"])
     return attributes, targets
 
 
@@ -388,7 +394,7 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
         _tangent_frame(job)
     if isinstance(plan.width, str):
         job.width = _read_width(prim, plan.width)
-    elif plan.target == "color":
+    elif plan.target == "color" and plan.width is None:
         job.width = _default_width(job)
     return job
 
@@ -420,7 +426,7 @@ def _occupant(prim: Primitive, view: dict[str, int], channel: str) -> str | None
 def _painted(prim: Primitive, channel: str) -> dict[str, Any] | None:
     """What ``toonprep paint`` recorded about its masks in ``channel`` (``extras.toonprep.paint_masks``)."""
     extras = prim.json.get("extras")
-    masks = extras.get("toonprep", {}).get(PAINT_RECORD) if isinstance(extras, dict) else None
+    masks = extras.get("toonprep", {}).get(PAINT_MASKS) if isinstance(extras, dict) else None
     entry = masks.get(channel) if isinstance(masks, dict) else None
     return entry if isinstance(entry, dict) else None
 
