@@ -118,7 +118,8 @@ text-align:left;vertical-align:top} th{background:#eee}
 .status{font-weight:600;padding:.1em .5em;border-radius:3px;color:#fff}
 .s-new{background:#2a7ab0}.s-changed{background:#b07a2a}.s-cached{background:#777}.s-failed{background:#b02a2a}
 .error{color:#b02a2a;font-family:monospace} .muted{color:#888} ul{margin:0;padding-left:1.1em}
-img{display:block;max-width:480px;image-rendering:auto} .valid{color:#2a8a2a} .invalid{color:#b02a2a}
+img{display:block;max-width:360px} figure{margin:0} figcaption{color:#888;font-size:.85em}
+.valid{color:#2a8a2a} .invalid{color:#b02a2a}
 """
 
 _SCRIPT = """
@@ -170,7 +171,9 @@ def _row(result: dict[str, Any], folder: Path) -> str:
     if result.get("retried"):
         where.append(f"retried after {result['retried']} worker death(s)")
     asset = (f'<b>{e(Path(result["input"]).name)}</b><br><span class="muted">{e(result["input"])} &rarr; '
-             f'{e(result["output"])}</span><br><span class="reason">{e(result.get("reason", ""))}</span>')
+             f'{e(result["output"])}</span>')
+    if status != "failed":
+        asset += f'<br><span class="reason">{e(result.get("reason", ""))}</span>'
     if where:
         asset += f'<br><span class="muted where">{e("; ".join(where))}</span>'
     if status == "failed":
@@ -191,7 +194,9 @@ def _row(result: dict[str, Any], folder: Path) -> str:
                  f'<br><span class="muted">{e(codes)}</span>')
     if result.get("picture"):
         relative = Path(result["picture"]).absolute().relative_to(folder.absolute()).as_posix()
-        picture = f'<img src="{e(relative)}" alt="before and after: {e(Path(result["input"]).name)}">'
+        picture = (f'<figure><img src="{e(relative)}" alt="before and after: {e(Path(result["input"]).name)}">'
+                   "<figcaption>before: outline from the lighting normals | after: from the baked channel"
+                   "</figcaption></figure>")
     else:
         picture = f'<span class="muted">{e(result.get("picture_error", "no picture"))}</span>'
     return (f'<tr class="asset" data-status="{status}"><td><span class="status s-{status}">{status}</span></td>'
