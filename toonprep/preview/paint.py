@@ -40,11 +40,13 @@ Split vertices and ``keep_sharp``
 
 Writing (:meth:`PaintSession.write`)
     NORMAL is written (float32, object space) only for primitives whose normals changed; rows that did not change
-    keep their stored values. A mask channel is written only for primitives where it changed: an existing channel
-    keeps its encoding (float, or normalized unsigned byte/short) and every other component and vertex as stored (a
-    VEC3 COLOR painted in alpha becomes VEC4 with alpha 1 elsewhere); a new COLOR_n starts white (1, 1, 1, 1), the
-    neutral vertex colour, and a new ``_NAME`` attribute starts at 1. The step is recorded as ``paint`` in
-    ``asset.extras.toonprep`` (stroke and dab counts accumulate over sessions on one file).
+    keep their stored values. The session is a layer of :mod:`toonprep.steps.normal_layers` (the top layer when it is
+    paint's, else a new ``paint`` layer), so a later rerun of an edit below it re-applies the paint. A mask channel
+    is written only for primitives where it changed: an existing channel keeps its encoding (float, or normalized
+    unsigned byte/short) and every other component and vertex as stored (a VEC3 COLOR painted in alpha becomes VEC4
+    with alpha 1 elsewhere); a new COLOR_n starts white (1, 1, 1, 1), the neutral vertex colour, and a new ``_NAME``
+    attribute starts at 1. The step is recorded as ``paint`` in ``asset.extras.toonprep`` (stroke and dab counts
+    accumulate over sessions on one file).
 
 The window (:class:`PaintViewer`) imports pyvista; everything else needs numpy and scipy only.
 """
@@ -798,6 +800,8 @@ class PaintSession:
         Report: ``strokes``, ``dabs``, and ``primitives``: one entry per primitive written (``label``, ``mesh``,
         ``primitive``, ``normals``: vertices changed, ``channels``: {attribute: vertices changed}).
         """
+        from toonprep.steps.normal_layers import paint_key, write_layer
+
         require(self._active is None, "finish the stroke before writing")
         written: dict[tuple[int, int], dict[str, Any]] = {}
         for key, part in self._primary.items():
@@ -812,7 +816,7 @@ class PaintSession:
                 out[bad] = usable[bad]
                 to_object = self._to_object[part.instance]
                 out[changed] = _unit_or_zero(_transform(to_object, self.normals[rows][changed]))
-                prim.set_attribute("NORMAL", out)
+                write_layer(prim, paint_key(prim), out)  # painting is a normal edit like the others
                 entry["normals"] = int(changed.sum())
             for attribute in sorted({c.attribute for c in self._channels.values()}):
                 painted = [c for c in self._channels.values() if c.attribute == attribute]
