@@ -67,12 +67,12 @@ def layers(prim: Primitive) -> list[Layer]:
     return sorted(found, key=lambda layer: (layer.place, layer.key))
 
 
-def start_normals(prim: Primitive, key: str) -> tuple[np.ndarray, int | None, bool]:
-    """``(normals (n,3) float32, accessor, exists)``: what layer ``key`` starts from: its recorded start, or for a
-    new layer the current NORMAL (the angle-weighted vertex normals where there is none)."""
+def start_normals(prim: Primitive, key: str) -> tuple[np.ndarray, bool]:
+    """``(normals (n,3) float32, whether the layer exists)``: what layer ``key`` starts from: its recorded start, or
+    for a new layer the current NORMAL (the angle-weighted vertex normals where there is none)."""
     layer = next((layer for layer in layers(prim) if layer.key == key), None)
     accessor = layer.start if layer is not None else prim.attributes.get("NORMAL")
-    return read_normals(prim, accessor), accessor, layer is not None
+    return read_normals(prim, accessor), layer is not None
 
 
 def read_normals(prim: Primitive, accessor: int | None) -> np.ndarray:
@@ -129,7 +129,7 @@ def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
     if accessor == _UNWRITTEN:
         prim.set_attribute("NORMAL", current)
     elif accessor is None:
-        prim.remove_attribute("NORMAL")
+        prim.attributes.pop("NORMAL", None)  # it had none (morph targets are left as they are)
     else:
         prim.attributes["NORMAL"] = accessor
     _drop_empty_extras(prim)

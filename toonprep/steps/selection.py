@@ -66,15 +66,15 @@ class Selection:
 class Target:
     """One triangle primitive the step may change, in the working space (object or world).
 
-    ``base`` (n,3) float32 is what the step starts from (object space); ``weight`` (n,) the final mix weight;
+    ``base`` (n,3) float32 is what the step starts from (object space; ``had_layer``: the instance's layer exists,
+    so ``base`` is where it started the first time); ``weight`` (n,) the final mix weight;
     ``selected`` (n,) the selection before falloff; ``points``/``normals`` the positions and unit base normals in
     the working space; ``linear`` the 3x3 object-to-working matrix.
     """
 
     primitive: Primitive
     base: np.ndarray
-    base_accessor: int | None
-    had_entry: bool
+    had_layer: bool
     weight: np.ndarray
     selected: np.ndarray
     groups: np.ndarray
@@ -128,7 +128,7 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
     key = layer_key(step, selection.id)
     targets = []
     for prim in candidates:
-        base, base_accessor, had_layer = start_normals(prim, key)
+        base, had_layer = start_normals(prim, key)
         if prim not in chosen and not had_layer:
             continue
         selected = np.zeros(prim.vertex_count)
@@ -158,7 +158,7 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
         points = positions.astype(np.float64) @ linear.T + world[:3, 3]
         targets.append(
             Target(
-                prim, base, base_accessor, had_layer, weight, selected > 0.0, groups, points, linear, sharp_kept
+                prim, base, had_layer, weight, selected > 0.0, groups, points, linear, sharp_kept
             )
         )
     require(chosen, "the selection matches no triangle primitive with positions")
@@ -193,7 +193,7 @@ def finish(
             "sharp_kept": target.sharp_kept,
         }
         if not active.any():
-            if target.had_entry:  # a previous run's edit: take the layer out
+            if target.had_layer:  # a previous run's edit: take the layer out
                 write_layer(prim, key, None)
                 row["restored"] = True
             rows.append(row)
