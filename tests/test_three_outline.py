@@ -67,7 +67,8 @@ def site(tmp_path_factory):
     """The test page served with three, the module and a folder of test files (yields (base URL, folder))."""
     browser.require()
     files = tmp_path_factory.mktemp("three-files")
-    with browser.serve(PAGES, mounts={"/three/": browser.THREE_DIR, "/toonprep/": MODULE_DIR, "/m/": files}) as base:
+    mounts = {"/three/": browser.THREE_DIR, "/toonprep/": MODULE_DIR, "/engines/": MODULE_DIR.parent, "/m/": files}
+    with browser.serve(PAGES, mounts=mounts) as base:
         yield base, files
 
 
@@ -140,6 +141,25 @@ def test_hull_without_skinning_would_tear(site, tmp_path):
     assert result.console_errors == []
     assert result.results["replaced"] == 1
     assert tear_pixels(browser.load_png(tmp_path / "static.png")) > 50
+
+
+def test_shipped_snippet_draws_the_module_hull(site, tmp_path):
+    """shaders/engines/threejs_outline.vert in a hand-made ShaderMaterial on the posed Fox: closed, and the same
+    pixels as addOutlineHull."""
+    base, files = site
+    bake(corpus("Fox.glb"), files / "fox-snippet.toon.glb")
+    pose = json.dumps({"animation": "Run", "time": 0.4})
+    actions = [{"wait": "window.ready === true"}, {"eval": "T.load('/m/fox-snippet.toon.glb')"},
+               {"eval": f"(T.pose({pose}), T.render())"}, {"screenshot": "module.png", "selector": "#view"},
+               {"eval": "T.snippetHulls('/engines/threejs_outline.vert')", "name": "hulls"},
+               {"eval": f"(T.pose({pose}), T.render())"}, {"screenshot": "snippet.png", "selector": "#view"}]
+    result = browser.run(base + "index.html", actions, out_dir=tmp_path)
+    assert result.console_errors == []
+    assert result.results["hulls"] == 1
+    module, snippet = (browser.load_png(tmp_path / f"{k}.png") for k in ("module", "snippet"))
+    assert tear_pixels(snippet) == 0
+    assert np.all(snippet == BLACK, axis=-1).sum() > 500
+    assert np.mean(np.any(module != snippet, axis=-1)) < 0.001
 
 
 @pytest.mark.parametrize("preset", ["threejs", "liltoon", "unity-uv"])

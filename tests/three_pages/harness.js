@@ -120,6 +120,20 @@ window.T = {
     }
     return count;
   },
+  // Every hull drawn with a hand-made ShaderMaterial from the snippet at `url` (shaders/engines/*.vert) on the
+  // mesh's own geometry, as the snippet's header says to set it up.
+  async snippetHulls(url, { width = 4, pixels = true } = {}) {
+    const vertexShader = await (await fetch(url)).text();
+    const uniforms = { outlineWidth: { value: width }, outlinePixels: { value: pixels },
+      outlineViewportHeight: { value: height } };
+    const material = new THREE.ShaderMaterial({ vertexShader, uniforms, side: THREE.BackSide,
+      fragmentShader: 'void main() { gl_FragColor = vec4(0.0, 0.0, 0.0, 1.0); }' });
+    for (const hull of state.outline.hulls) {
+      hull.geometry = hull.parent.geometry;
+      hull.material = material;
+    }
+    return state.outline.hulls.length;
+  },
   outline(changes) { state.outline.set(changes); },
   toon(changes) { state.toon.set(changes); },
   render() {
