@@ -22,6 +22,7 @@ from .common import UI
 COMMAND_MODULES = [
     "demo",
     "inspect",
+    "check",
     "bake_outline_normals",
     "build_adjacency",
     "extract_edges",
@@ -118,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     ui.release()
     if args.json:
         print(json.dumps(summary, indent=2, default=_jsonable))
-    return 0
+    return int(summary.get("exit_status", 0)) if isinstance(summary, dict) else 0  # check: 1 when something was lost
 
 
 #: OSError numbers that describe the machine, not a bug: full disk or quota, no permission, read-only file system,

@@ -1,0 +1,45 @@
+"""toonprep check: did every channel toonprep baked survive the rest of the pipeline (see toonprep.check)?"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+NAME = "check"
+SUMMARY = "check that the toon channels recorded in a file survived later tools (exit 1, one line per loss)"
+EXAMPLES = """
+toonprep check build/hero.glb
+toonprep check build/hero.glb --against hero.toon.glb
+toonprep check build/hero.glb --json > check.json
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", metavar="FILE", type=Path, help="glTF file to check (.glb/.gltf)")
+    parser.add_argument("--against", metavar="BAKED", type=Path,
+                        help="the file toonprep wrote: compare the outline normals with it by position")
+    parser.add_argument("--tolerance", type=float, default=2.0, metavar="DEG",
+                        help="largest angle between checked and baked outline normals with --against (default 2)")
+    parser.add_argument("--allow-external", action="store_true", help="allow URIs outside the asset's folder")
+
+
+def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
+    from toonprep.check import check_document
+    from toonprep.errors import ToonprepError
+    from toonprep.gltf import load
+
+    if not args.tolerance > 0:
+        raise ToonprepError(f"--tolerance must be a positive angle in degrees, not {args.tolerance}")
+    doc = load(args.input, allow_outside=args.allow_external)
+    against = load(args.against, allow_outside=args.allow_external) if args.against is not None else None
+    report = check_document(doc, against, args.tolerance)
+    for note in doc.notes + report["notes"]:
+        ui.detail(note)
+    for finding in report["findings"]:  # the result itself: printed even with --quiet (stderr under --json)
+        print(finding["line"], file=sys.stderr if args.json else sys.stdout)
+    if report["ok"]:
+        ui.info(f"{args.input.name}: every recorded channel survived ({', '.join(report['checked']) or 'no steps'})")
+    report["exit_status"] = 0 if report["ok"] else 1
+    return report

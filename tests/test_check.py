@@ -1,0 +1,157 @@
+"""toonprep check on real outputs: fresh bakes pass; the outputs of gltfpack and glTF-Transform's CLI (run here) are
+judged as they are; stale frames, re-indexed adjacency, zero normals and altered values are caught; exit status and
+--json as documented."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import downstream
+import numpy as np
+import pytest
+
+from toonprep.check import check_document
+from toonprep.gltf import load
+from toonprep.pipeline import apply_steps, pipeline_from_dict
+
+CLI = [sys.executable, "-m", "cli"]
+
+
+def _bake(models_dir, tmp_path, steps, model="RiggedFigure.glb", name="baked.glb"):
+    doc = load(models_dir / model)
+    apply_steps(doc, pipeline_from_dict({"step": steps}))
+    path = tmp_path / name
+    doc.save(path)
+    return path
+
+
+def _check(*args):
+    return subprocess.run(CLI + ["check", *map(str, args)], capture_output=True, text=True)
+
+
+THREEJS = [{"name": "bake-outline-normals", "preset": "threejs"}, {"name": "build-adjacency"}]
+
+
+def test_fresh_bakes_pass(models_dir, tmp_path):
+    for i, model in enumerate(["RiggedFigure.glb", "Fox.glb", "AnimatedMorphCube.glb", "CesiumMan.glb"]):
+        for preset in ("threejs", "liltoon", "tangent"):
+            bake = {"name": "bake-outline-normals", "preset": preset, "overwrite": preset == "tangent"}
+            path = _bake(models_dir, tmp_path, [bake,
+                                                {"name": "build-adjacency"}], model, f"{i}{preset}.glb")
+            report = check_document(load(path), load(path))
+            assert report["ok"], (model, preset, report["findings"])
+            assert report["checked"] == ["bake-outline-normals", "build-adjacency"]
+            assert report["compared"][0]["max_angle_deg"] == 0.0
+
+
+def test_gltfpack_dropping_outline_normal_is_one_line_exit_1(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, THREEJS)
+    packed = tmp_path / "packed.glb"
+    printed = downstream.gltfpack(baked, packed)
+    assert "ignoring custom attribute _OUTLINE_NORMAL" in printed
+    done = _check(packed, "--against", baked)
+    assert done.returncode == 1, done.stderr
+    lines = done.stdout.splitlines()
+    assert "mesh 0 primitive 0: _OUTLINE_NORMAL (bake-outline-normals' outline normals) is gone" in lines
+    assert "mesh 0 primitive 0: the adjacency buffer (extras.toonprep.adjacency) is gone" in lines
+    assert len(lines) == 2
+    done = _check(packed, "--against", baked, "--json")
+    report = json.loads(done.stdout)
+    assert done.returncode == 1 and not report["ok"] and len(report["findings"]) == 2
+    assert {f["kind"] for f in report["findings"]} == {"loss"}
+
+
+def test_gltf_transform_meshopt_keeps_it_and_values_match(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]])
+    out = tmp_path / "gt.glb"
+    downstream.run("gltf-transform", "meshopt", baked, out)
+    done = _check(out, "--against", baked, "--json")
+    report = json.loads(done.stdout)
+    assert done.returncode == 0, done.stdout + done.stderr
+    compared = report["compared"][0]
+    assert compared["vertices"] == load(baked).primitives()[0].vertex_count and compared["unmatched"] == 0
+    assert compared["differing"] == 0 and compared["max_angle_deg"] < 2.0
+
+
+def test_weld_reindexing_makes_adjacency_stale(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, THREEJS)
+    out = tmp_path / "welded.glb"
+    downstream.run("gltf-transform", "weld", baked, out)
+    report = check_document(load(out), load(baked))
+    lines = [f["line"] for f in report["findings"]]
+    assert len(lines) == 1 and "no longer matches the index buffer" in lines[0], lines
+
+
+def test_gltfpack_keeps_object_space_color_the_recommended_preset(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "target": "color", "space": "object"}])
+    packed = tmp_path / "packed.glb"
+    downstream.gltfpack(baked, packed, "-cc")
+    report = check_document(load(packed), load(baked))
+    assert report["ok"], report["findings"]
+    assert report["compared"][0]["unmatched"] == 0
+
+
+def test_liltoon_through_gltfpack_loses_its_frame(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "preset": "liltoon"}])
+    packed = tmp_path / "packed.glb"
+    downstream.gltfpack(baked, packed)
+    lines = [f["line"] for f in check_document(load(packed), load(baked))["findings"]]
+    assert lines == ["mesh 0 primitive 0: TANGENT is gone: the tangent-space outline normals in COLOR_0 cannot be "
+                     "decoded"]
+
+
+def test_stale_tangent_frame_after_a_normal_edit(models_dir, tmp_path):
+    path = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "preset": "liltoon"},
+                                        {"name": "edit-normals", "operation": "flatten", "axis": [0.0, 1.0, 0.0]}])
+    lines = [f["line"] for f in check_document(load(path))["findings"]]
+    assert any("stale frame" in line and "edit-normals" in line for line in lines), lines
+    # an object-space bake is not stale after the same edit
+    path = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "preset": "threejs"},
+                                        {"name": "edit-normals", "operation": "flatten", "axis": [0.0, 1.0, 0.0]}], name="b.glb")
+    assert check_document(load(path))["ok"]
+
+
+def test_altered_values_zero_normals_and_degenerate_triangles(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]])
+    doc = load(baked)
+    prim = doc.primitives()[0]
+    outline = prim.attribute("_OUTLINE_NORMAL").copy()
+    outline[:10] = -outline[:10]  # flipped: still unit vectors, but not what was baked
+    prim.set_attribute("_OUTLINE_NORMAL", outline)
+    normals = prim.normals.copy()
+    normals[:3] = 0.0
+    prim.set_attribute("NORMAL", normals)
+    triangles = prim.triangles.copy()
+    triangles[0, 1] = triangles[0, 0]
+    prim.json["indices"] = doc.add_accessor(triangles.reshape(-1).astype(np.uint16), target=34963)
+    broken = tmp_path / "broken.glb"
+    doc.save(broken)
+    report = check_document(load(broken), load(baked))
+    lines = [f["line"] for f in report["findings"]]
+    assert f"{prim.label}: 3 NORMAL rows are zero or NaN" in lines
+    assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area)" in lines
+    assert any("differ from the baked outline normal" in line for line in lines)
+    assert report["compared"][0]["differing"] >= 1
+
+
+def test_not_unit_and_dropped_records(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]])
+    doc = load(baked)
+    prim = doc.primitives()[0]
+    prim.set_attribute("_OUTLINE_NORMAL", prim.attribute("_OUTLINE_NORMAL") * 0.5)
+    del doc.json["asset"]["extras"]
+    halved = tmp_path / "halved.glb"
+    doc.save(halved)
+    alone = check_document(load(halved))
+    assert [f["line"] for f in alone["findings"]][0].startswith("file: no toonprep steps recorded")
+    report = check_document(load(halved), load(baked))
+    assert any("do not decode to unit vectors" in f["line"] for f in report["findings"])
+
+
+@pytest.mark.parametrize("args", [["missing.glb"], ["{baked}", "--tolerance", "0"], ["{baked}", "--against", "x.glb"]])
+def test_bad_input_is_exit_2(models_dir, tmp_path, args):
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]])
+    done = _check(*[a.format(baked=baked) for a in args])
+    assert done.returncode == 2 and done.stderr.startswith("toonprep: error:") and done.stderr.count("\n") == 1
