@@ -250,3 +250,23 @@ def test_quantized_input_compresses(models_dir, tmp_path):
     before = validator.validate(models_dir / "pirate_quantized.glb")
     assert validator.new_issues(before, validator.validate(out)) == []
     assert_within_bounds(load(models_dir / "pirate_quantized.glb"), load(out), Compression("meshopt"))
+
+
+def test_pipeline_file_compress(models_dir, tmp_path):
+    from toonprep.errors import ToonprepError
+    from toonprep.pipeline import run_pipeline
+
+    pipeline = pipeline_from_dict({"pipeline": {"compress": "meshopt", "quantize_normal": 12},
+                                   "step": [{"name": "bake-outline-normals", "preset": "threejs"}]})
+    assert pipeline.compress == Compression("meshopt", normal_bits=12)
+    results = run_pipeline(pipeline, [models_dir / "Fox.glb"], tmp_path / "out")
+    out = tmp_path / "out" / "Fox.glb"
+    assert "error" not in results[0] and "EXT_meshopt_compression" in container.parse_glb(out.read_bytes())[0][
+        "extensionsRequired"]
+    plain = load(models_dir / "Fox.glb")
+    apply_steps(plain, pipeline)
+    a, b = plain.primitives()[0].attribute("_OUTLINE_NORMAL"), load(out).primitives()[0].attribute("_OUTLINE_NORMAL")
+    assert _angles(a, b).max() <= normal_bound_degrees(12)
+    for bad in ({"compress": "zip"}, {"quantize_normal": 12}, {"compress": "meshopt", "quantize_normal": 30}):
+        with pytest.raises(ToonprepError):
+            pipeline_from_dict({"pipeline": bad, "step": [{"name": "build-adjacency"}]})

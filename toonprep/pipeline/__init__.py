@@ -5,6 +5,7 @@ Pipeline file (TOML)::
     [pipeline]                      # optional
     include = ["*.glb", "*.gltf"]   # patterns matched in input folders (recursively); default glTF + OBJ/PLY/STL/OFF
     suffix = ".glb"                 # output suffix (.glb or .gltf)
+    compress = "meshopt"            # optional: write meshes compressed, "meshopt" or "draco"; quantize_normal = BITS
 
     [[step]]
     name = "bake-outline-normals"   # a name from toonprep.steps.STEPS; other keys are that step's options
@@ -46,6 +47,7 @@ class Pipeline:
     include: tuple[str, ...] = DEFAULT_INCLUDE
     suffix: str = ".glb"
     source: str = field(default="", compare=False)
+    compress: Any = None  # a toonprep.gltf.encode_compressed.Compression: ``compress``/``quantize_normal`` keys
 
 
 def load_pipeline(path: Path) -> Pipeline:
@@ -89,7 +91,24 @@ def pipeline_from_dict(data: dict[str, Any], where: str = "pipeline", make_optio
     if suffix not in (".glb", ".gltf"):
         raise ToonprepError(f"{where}: suffix must be .glb or .gltf")
     include = tuple(settings.get("include", DEFAULT_INCLUDE))
-    return Pipeline(tuple(steps), include, suffix, where)
+    return Pipeline(tuple(steps), include, suffix, where, _compression(settings, where))
+
+
+def _compression(settings: dict[str, Any], where: str) -> Any:
+    """``compress = "meshopt"|"draco"`` (and ``quantize_normal = BITS``) of the [pipeline] table, or None."""
+    method, bits = settings.get("compress"), settings.get("quantize_normal")
+    if method is None:
+        if bits is not None:
+            raise ToonprepError(f"{where}: quantize_normal needs compress = \"meshopt\" or \"draco\"")
+        return None
+    from ..gltf.encode_compressed import Compression
+
+    if not isinstance(method, str) or (bits is not None and (not isinstance(bits, int) or isinstance(bits, bool))):
+        raise ToonprepError(f"{where}: compress must be \"meshopt\" or \"draco\" and quantize_normal a number of bits")
+    try:
+        return Compression(method) if bits is None else Compression(method, normal_bits=bits)
+    except ToonprepError as err:
+        raise ToonprepError(f"{where}: {err}") from None
 
 
 def collect_inputs(inputs: list[Path], include: tuple[str, ...]) -> list[tuple[Path, Path]]:
@@ -120,7 +139,7 @@ def process_file(source: Path, target: Path, pipeline: Pipeline) -> dict[str, An
     try:
         doc = load(source)
         reports = apply_steps(doc, pipeline)
-        doc.save(target)
+        doc.save(target, compress=pipeline.compress)
         return {"input": str(source), "output": str(target), "notes": doc.notes, "steps": reports}
     except ToonprepError as err:
         return {"input": str(source), "error": str(err)}

@@ -100,7 +100,8 @@ def _step_files(name: str, options: Any) -> list[Path]:
 
 def pipeline_digest(pipeline: Any) -> str:
     """Digest of what decides the output besides the asset: resolved steps and options, suffix, step files."""
-    parts: dict[str, Any] = {"steps": _plain(pipeline.steps), "suffix": pipeline.suffix, "files": {}}
+    parts: dict[str, Any] = {"steps": _plain(pipeline.steps), "suffix": pipeline.suffix, "files": {},
+                             "compress": repr(getattr(pipeline, "compress", None))}
     for step in pipeline.steps:
         for path in _step_files(step[0], step[1]):
             parts["files"][str(path)] = file_digest(path)
