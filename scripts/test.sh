@@ -25,5 +25,6 @@ fi
 python3 -m pip install --quiet --disable-pip-version-check -e ".[dev,all]"
 npm install --prefix tools/validator --no-audit --no-fund --silent
 npm install --prefix tools/browser --no-audit --no-fund --silent
+npm install --prefix tools/downstream --no-audit --no-fund --silent  # glTF-Transform CLI and gltfpack
 
 exec python3 -m pytest -q "$@"
