@@ -14,9 +14,9 @@ Degenerate triangles contribute nothing to any vertex. Weightings of a face's un
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from toonprep.errors import require
+from toonprep.geometry.lazy_jit import SMALL, njit
 from toonprep.geometry.weld import _as_points, _as_triangles
 
 WEIGHTINGS = ("angle", "area", "uniform")
@@ -33,7 +33,7 @@ def face_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """
     points = _as_points(positions)
     tri = _as_triangles(triangles, points.shape[0])
-    return _face_normals(points, tri)
+    return (_face_normals_numpy if tri.shape[0] < SMALL else _face_normals)(points, tri)
 
 
 def vertex_normals(
@@ -89,8 +89,13 @@ def outline_normals(
     else:
         fallback_rows = np.asarray(fallback)
         require(fallback_rows.shape == (n, 3), f"fallback must have shape ({n}, 3), got {fallback_rows.shape}")
-        fallback_rows = fallback_rows.astype(np.float64, copy=False)
-    acc, first_face = _accumulate(points, tri, group, g, WEIGHTINGS.index(weighting))
+        if fallback_rows.dtype != np.float32:  # float32 is read as float64 by the kernels, without a copy here
+            fallback_rows = fallback_rows.astype(np.float64, copy=False)
+    mode = WEIGHTINGS.index(weighting)
+    if 3 * tri.shape[0] + n < SMALL:  # no numba start-up for small meshes; the same bits (see the numpy paths)
+        acc, first_face = _accumulate_numpy(points, tri, group, g, mode)
+        return _resolve_numpy(points, tri, group, acc, first_face, fallback_rows)
+    acc, first_face = _accumulate(points, tri, group, g, mode)
     return _resolve(points, tri, group, acc, first_face, fallback_rows)
 
 
@@ -215,7 +220,7 @@ def _resolve(points, tri, group, acc, first_face, fallback):
     for i in range(n):
         k = group[i]
         if not defined[k] and has_fallback:
-            fx, fy, fz = fallback[i, 0], fallback[i, 1], fallback[i, 2]
+            fx, fy, fz = np.float64(fallback[i, 0]), np.float64(fallback[i, 1]), np.float64(fallback[i, 2])
             flen = np.sqrt(fx * fx + fy * fy + fz * fz)
             if flen > 0.0 and np.isfinite(flen):
                 out[i, 0] = fx / flen
@@ -225,4 +230,95 @@ def _resolve(points, tri, group, acc, first_face, fallback):
         out[i, 0] = direction[k, 0]
         out[i, 1] = direction[k, 1]
         out[i, 2] = direction[k, 2]
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ numpy paths
+# The kernels above, vectorised, for meshes below lazy_jit.SMALL: the same float64 operations in the same order
+# (float32 stores where the kernels store float32, sums in the kernels' order), so the results are bit-identical.
+
+
+def _crosses_numpy(points, tri):
+    """Per triangle: corner positions' float64 edges ``p1 - p0``, ``p2 - p0``, their cross product and its length."""
+    p = points.astype(np.float64, copy=False)
+    a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    u, v = b - a, c - a
+    nx = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    ny = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    nz = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return u, v, nx, ny, nz, np.sqrt(nx * nx + ny * ny + nz * nz)
+
+
+def _face_normals_numpy(points, tri):
+    _, _, nx, ny, nz, length = _crosses_numpy(points, tri)
+    out = np.zeros((tri.shape[0], 3), dtype=np.float32)
+    keep = length > 0.0
+    out[keep] = np.stack([nx[keep] / length[keep], ny[keep] / length[keep], nz[keep] / length[keep]], axis=1)
+    return out
+
+
+def _corner_angle_numpy(sine, cosine):
+    """:func:`_corner_angle` on arrays."""
+    c = np.abs(cosine)
+    small = np.minimum(sine, c) / np.maximum(sine, c)
+    s = small * small
+    s2 = s * s
+    s4 = s2 * s2
+    q0 = (0.9999999996145259 - 0.3333332366562724 * s) + (0.1999959585418113 - 0.14279048416971454 * s) * s2
+    q1 = (0.11053784753542825 - 0.08796117557912167 * s) + (0.0671011398869363 - 0.044273668249025906 * s) * s2
+    q2 = (0.02220345488350471 - 0.007166164876353808 * s) + 0.0010844927459682852 * s2
+    p = q0 + q1 * s4 + q2 * (s4 * s4)
+    angle = small * p
+    angle = np.where(sine > c, 0.5 * np.pi - angle, angle)
+    return np.where(cosine < 0.0, np.pi - angle, angle)
+
+
+def _accumulate_numpy(points, tri, group, g, mode):
+    """:func:`_accumulate` vectorised; ``np.add.at`` adds in index order, one float32 rounding per term, as the
+    kernel's ``acc[k] += w * n`` does."""
+    u, v, nx, ny, nz, length = _crosses_numpy(points, tri)
+    live = np.flatnonzero(length != 0.0)
+    u, v, length = u[live], v[live], length[live]
+    inverse = 1.0 / length
+    unit = np.stack([nx[live] * inverse, ny[live] * inverse, nz[live] * inverse], axis=1)
+    if mode == 0:
+        bc = v - u
+        wa = _corner_angle_numpy(length, u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1] + u[:, 2] * v[:, 2])
+        wb = _corner_angle_numpy(length, -(u[:, 0] * bc[:, 0] + u[:, 1] * bc[:, 1] + u[:, 2] * bc[:, 2]))
+        wc = np.maximum(np.pi - wa - wb, 0.0)
+        weights = np.stack([wa, wb, wc], axis=1)  # (live, 3 corners)
+    elif mode == 1:
+        weights = np.repeat((0.5 * length)[:, None], 3, axis=1)
+    else:
+        weights = np.ones((live.shape[0], 3))
+    terms = np.empty((live.shape[0], 3, 4))  # per corner: w * n (3), w
+    terms[:, :, :3] = weights[:, :, None] * unit[:, None, :]
+    terms[:, :, 3] = weights
+    corners = group[tri[live].reshape(-1)]
+    acc = np.zeros((g, 4), dtype=np.float32)
+    np.add.at(acc, corners, terms.reshape(-1, 4))
+    first_face = np.full(g, tri.shape[0], dtype=np.int64)
+    np.minimum.at(first_face, corners, np.repeat(live, 3))
+    first_face[first_face == tri.shape[0]] = -1
+    return acc, first_face
+
+
+def _resolve_numpy(points, tri, group, acc, first_face, fallback):
+    """:func:`_resolve` vectorised (float32 lengths of the float32 sums, as the kernel computes them)."""
+    g = acc.shape[0]
+    length = np.sqrt(acc[:, 0] * acc[:, 0] + acc[:, 1] * acc[:, 1] + acc[:, 2] * acc[:, 2])
+    defined = length.astype(np.float64) > np.float64(_CANCELLED) * acc[:, 3].astype(np.float64)
+    direction = np.zeros((g, 3), dtype=np.float32)
+    direction[defined] = acc[defined, :3] / length[defined, None]
+    faced = ~defined & (first_face >= 0)
+    _, _, nx, ny, nz, flen = _crosses_numpy(points, tri[first_face[faced]])
+    direction[faced] = np.stack([nx / flen, ny / flen, nz / flen], axis=1)
+    direction[~defined & ~faced, 2] = 1.0
+    out = direction[group]
+    if fallback.shape[0] == group.shape[0]:
+        f = fallback[~defined[group]].astype(np.float64)
+        flen = np.sqrt(f[:, 0] * f[:, 0] + f[:, 1] * f[:, 1] + f[:, 2] * f[:, 2])
+        usable = (flen > 0.0) & np.isfinite(flen)
+        rows = np.flatnonzero(~defined[group])[usable]
+        out[rows] = f[usable] / flen[usable, None]
     return out

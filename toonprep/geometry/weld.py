@@ -8,9 +8,9 @@ back, so the caller's vertex layout (UV seams, split normals) is never changed.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from toonprep.errors import ToonprepError, require
+from toonprep.geometry.lazy_jit import SMALL, njit
 
 _BATCH = 128  # rows hashed and prefetched together in _hash_groups
 
@@ -78,14 +78,37 @@ def exact_row_groups(rows: np.ndarray) -> tuple[np.ndarray, int]:
 
     Rows are compared bit for bit after ``-0.0`` becomes ``+0.0`` (float32 as float32, other dtypes as float64).
     Used by :func:`weld_positions` and for "same vertex" tests on wider rows (position + normal + uv).
+    Fewer than :data:`~toonprep.geometry.lazy_jit.SMALL` rows are grouped by sorting (numpy, no numba start-up),
+    more by the hash kernel; both give the same result.
     """
     rows = np.asarray(rows)
     require(rows.ndim == 2, f"expected an (n, k) array, got shape {rows.shape}")
     dtype = np.float32 if rows.dtype == np.float32 else np.float64
     canonical = np.ascontiguousarray(rows, dtype=dtype) + dtype(0.0)  # -0.0 + 0.0 == +0.0
     words = canonical.view(np.uint32 if dtype == np.float32 else np.uint64)
+    if words.shape[0] < SMALL:
+        return _sorted_groups(words)
     group, count, _ = _hash_groups(words)
     return group, count
+
+
+def _sorted_groups(words: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`_hash_groups`'s grouping (equal rows of unsigned words, ids by first occurrence) by a stable sort."""
+    n, k = words.shape
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), 0
+    order = np.lexsort(words.T[::-1]) if k > 1 else np.argsort(words[:, 0], kind="stable")
+    ordered = words[order]
+    new = np.empty(n, dtype=bool)  # a sorted row that starts a run of equal rows
+    new[0] = True
+    np.any(ordered[1:] != ordered[:-1], axis=1, out=new[1:])
+    run = np.cumsum(new) - 1  # run number of each sorted row
+    first = order[new]  # lexsort is stable: the first row of a run is that value's first occurrence
+    rank = np.empty(first.shape[0], dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.shape[0])
+    group = np.empty(n, dtype=np.int64)
+    group[order] = rank[run]
+    return group, int(first.shape[0])
 
 
 def _as_points(positions: np.ndarray) -> np.ndarray:

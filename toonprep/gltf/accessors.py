@@ -118,6 +118,8 @@ def pack_elements(values: np.ndarray, layout: Layout, stride: int) -> bytes:
     """Pack an array of ``layout`` elements into bytes with the given element stride (padding zeroed)."""
     values = np.ascontiguousarray(values, dtype=layout.dtype)
     count = values.shape[0]
+    if len(layout.shape) < 2 and stride == layout.element_bytes:
+        return values.tobytes()  # already the packed layout: one copy, no zeroed staging array
     out = np.zeros((count, stride), dtype=np.uint8)
     if len(layout.shape) == 2:
         rows, cols = layout.shape

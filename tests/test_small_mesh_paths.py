@@ -1,0 +1,125 @@
+"""Small meshes take vectorised numpy paths instead of numba kernels (no numba start-up): the results must be the
+same bits as the kernels', on every corpus primitive and on the cases that exercise each fallback (issue 13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import corpus_params
+
+from toonprep.geometry import normals as N
+from toonprep.geometry import weld as W
+from toonprep.geometry.lazy_jit import SMALL
+from toonprep.gltf import load
+
+
+def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def check_weld(words: np.ndarray) -> None:
+    group, count, _ = W._hash_groups(words)
+    fast_group, fast_count = W._sorted_groups(words)
+    assert fast_count == count and same_bits(fast_group, group)
+
+
+def check_normals(points: np.ndarray, tri: np.ndarray, group: np.ndarray, fallbacks: list[np.ndarray]) -> None:
+    """Every weighting and fallback: accumulate, resolve and face normals, numpy path against the kernel."""
+    points = W._as_points(points)
+    tri = W._as_triangles(tri, points.shape[0])
+    g = int(group.max()) + 1 if group.size else 0
+    assert same_bits(N._face_normals_numpy(points, tri), N._face_normals(points, tri))
+    for mode in range(len(N.WEIGHTINGS)):
+        acc, first = N._accumulate(points, tri, group, g, mode)
+        fast_acc, fast_first = N._accumulate_numpy(points, tri, group, g, mode)
+        assert same_bits(fast_acc, acc), f"weighting {N.WEIGHTINGS[mode]}: sums differ"
+        assert same_bits(fast_first, first)
+        for fallback in fallbacks:
+            expected = N._resolve(points, tri, group, acc, first, fallback)
+            assert same_bits(N._resolve_numpy(points, tri, group, acc, first, fallback), expected)
+
+
+def fallbacks_of(normals: np.ndarray | None) -> list[np.ndarray]:
+    found = [np.zeros((0, 3), np.float32)]
+    if normals is not None:
+        found += [normals.astype(np.float32), normals.astype(np.float64)]
+    return found
+
+
+@pytest.mark.parametrize("path", corpus_params())
+def test_corpus_numpy_paths_match_the_kernels(path):
+    doc = load(path)
+    prims = [p for p in doc.primitives() if "POSITION" in p.attributes and p.vertex_count]
+    if not prims:
+        pytest.skip("no triangle primitive")
+    for prim in prims:
+        points = W._as_points(prim.positions)
+        rows = np.ascontiguousarray(points) + np.float32(0.0)
+        check_weld(rows.view(np.uint32))
+        if prim.normals is not None:  # the wider rows of "same vertex" tests: position + normal
+            wide = np.ascontiguousarray(np.concatenate([points, prim.normals], axis=1)) + np.float32(0.0)
+            check_weld(wide.view(np.uint32))
+        group, _ = W.weld_positions(points)
+        for grouping in (group, np.arange(points.shape[0], dtype=np.int64)):
+            check_normals(points, prim.triangles, grouping, fallbacks_of(prim.normals))
+
+
+def test_degenerate_cancelling_and_isolated_vertices():
+    """Zero-area and repeated-corner triangles, a welded double-sided sheet (the sums cancel: first face, else the
+    fallback), vertices no triangle uses (+Z or the fallback), zero and NaN fallback rows, -0.0 coordinates."""
+    sheet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    points = np.concatenate([
+        sheet, sheet,  # front and back of one sheet, welded by position
+        [[2, 0, 0], [3, 0, 0], [4, 0, 0]],  # collinear: degenerate
+        [[5, 0, 0], [6, 0, 0]],  # used twice in one triangle: degenerate
+        [[-0.0, 7, 0], [0.0, 7, 0]],  # the same position once -0.0 is +0.0
+        [[9, 9, 9]],  # no triangle
+    ]).astype(np.float32)
+    tri = np.array([[0, 1, 2], [3, 5, 4], [6, 7, 8], [9, 9, 10], [11, 12, 9], [1, 5, 11]], np.int32)
+    rng = np.random.default_rng(0)
+    fallback = rng.normal(size=(points.shape[0], 3))
+    fallback[2] = 0.0
+    fallback[6] = np.nan
+    rows = np.ascontiguousarray(points) + np.float32(0.0)
+    check_weld(rows.view(np.uint32))
+    group, _ = W.weld_positions(points)
+    assert group[11] == group[12]
+    for grouping in (group, np.arange(points.shape[0], dtype=np.int64)):
+        check_normals(points, tri, grouping, [np.zeros((0, 3), np.float32), fallback, fallback.astype(np.float32)])
+
+
+@pytest.mark.parametrize("index_dtype", [np.int32, np.uint32, np.int64])
+@pytest.mark.parametrize("point_dtype", [np.float32, np.float64])
+def test_jittered_split_sphere(index_dtype, point_dtype):
+    """A 20,480-triangle split sphere with jittered, partly duplicated positions, in every accepted dtype."""
+    trimesh = pytest.importorskip("trimesh")
+    sphere = trimesh.creation.icosphere(subdivisions=5)
+    rng = np.random.default_rng(1)
+    positions = (sphere.vertices + rng.normal(scale=0.003, size=sphere.vertices.shape)).astype(point_dtype)
+    corners = sphere.faces.reshape(-1)
+    points = positions[corners]
+    tri = np.arange(corners.size, dtype=index_dtype).reshape(-1, 3)
+    rows = np.ascontiguousarray(points) + point_dtype(0.0)
+    check_weld(rows.view(np.uint32 if point_dtype == np.float32 else np.uint64))
+    group, _ = W.weld_positions(points)
+    check_normals(points, tri, group, [np.zeros((0, 3), np.float32), rng.normal(size=points.shape)])
+
+
+def test_public_functions_agree_on_both_sides_of_the_threshold():
+    """Above SMALL the public functions run the kernels, below it the numpy paths: each equals the other path."""
+    trimesh = pytest.importorskip("trimesh")
+    sphere = trimesh.creation.icosphere(subdivisions=6)  # 81,920 triangles, 245,760 split vertices
+    points = sphere.vertices.astype(np.float32)[sphere.faces.reshape(-1)]
+    tri = np.arange(points.shape[0], dtype=np.uint32).reshape(-1, 3)
+    none = np.zeros((0, 3), np.float32)
+    for part in (tri.shape[0], 4096):  # the whole sphere (kernels), a patch of it (numpy)
+        p, t = points[: 3 * part], tri[:part]
+        assert (p.shape[0] >= SMALL) == (part == tri.shape[0])
+        group, count = W.weld_positions(p)
+        words = (np.ascontiguousarray(p) + np.float32(0.0)).view(np.uint32)
+        assert same_bits(W._sorted_groups(words)[0], group)
+        assert same_bits(W._hash_groups(words)[0], group)
+        result = N.outline_normals(p, t, group)
+        for accumulate, resolve in ((N._accumulate, N._resolve), (N._accumulate_numpy, N._resolve_numpy)):
+            acc, first = accumulate(p, t, group, count, 0)
+            assert same_bits(resolve(p, t, group, acc, first, none), result)
