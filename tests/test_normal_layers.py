@@ -83,9 +83,16 @@ def test_reapply_keeps_bytes_where_it_must_and_turns_the_rest():
     assert out[edited & ~moved].tobytes() == old_result[edited & ~moved].tobytes()  # same start: same result
     both = edited & moved
     np.testing.assert_allclose(out[both], turned_like(old_start[both], old_result[both], new_start[both]), atol=2e-6)
-    # Opposite normals: a half turn, so the old start itself goes to its opposite.
-    a = np.array([[0.0, 0.0, 1.0]], np.float32)
-    np.testing.assert_allclose(reapply(a, -a, np.array([[0.0, 0.0, 2.0]], np.float32)), -a, atol=1e-7)
+    # Opposite normals: a half turn, so the old start itself goes to its opposite, a perpendicular one stays.
+    a = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]], np.float32)
+    turned = reapply(a, -a, np.array([[0.0, 0.0, 2.0], [0.0, 1.0, 0.0]], np.float32))
+    np.testing.assert_allclose(turned[0], [0, 0, -1], atol=1e-7)
+    assert abs(turned[1, 2]) < 1e-7 and abs(np.linalg.norm(turned[1]) - 1) < 1e-6
+    # Only the length changed: no turn (the new start, unit). A zero row: the layer's result.
+    same = reapply(a[:1] * 2, a[:1] * 3, np.array([[3.0, 4.0, 0.0]], np.float32))
+    np.testing.assert_allclose(same, [[0.6, 0.8, 0.0]], atol=1e-7)
+    zero = np.zeros((1, 3), np.float32)
+    assert reapply(zero, a[:1], np.ones((1, 3), np.float32)).tobytes() == a[:1].tobytes()
 
 
 # ---------------------------------------------------------------------------------------- paint over an edit

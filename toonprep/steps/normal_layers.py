@@ -19,10 +19,12 @@ Entries written before layers had places (``{"accessor": i}`` alone) are ordered
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from toonprep.errors import require
 from toonprep.geometry.normals import vertex_normals
@@ -136,36 +138,64 @@ def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
 
 
 def reapply(old_start: np.ndarray, old_result: np.ndarray, new_start: np.ndarray) -> np.ndarray:
-    """A layer's change carried onto a new start, (n,3) float32.
+    """A layer's change carried onto a new start: (n,3) float32 from three (n,3) arrays.
 
     A row the layer did not change (``old_result == old_start``) takes ``new_start``; a row whose start did not
     change keeps ``old_result`` bit for bit; any other row is ``new_start`` turned by the smallest rotation that took
-    ``old_start`` to ``old_result`` (a half turn about an axis perpendicular to the old start where they are
-    opposite; ``old_result`` where either is zero).
+    ``old_start`` to ``old_result`` (where they are opposite, a half turn about an axis perpendicular to the old
+    start; where any of the three is zero, ``old_result``). One pass over the rows (numba).
     """
-    out = new_start.astype(np.float32, copy=True)
-    changed = (old_result != old_start).any(axis=1)
-    same = (new_start == old_start).all(axis=1)
-    out[changed & same] = old_result[changed & same]
-    move = changed & ~same
-    if not move.any():
-        return out
-    a, b, v = (unit_rows(x[move].astype(np.float64)) for x in (old_start, old_result, new_start))
-    axis = np.cross(a, b)
-    sine = np.linalg.norm(axis, axis=1)
-    cosine = np.einsum("ij,ij->i", a, b)
-    opposite = sine < 1e-12
-    least = np.argmin(np.abs(a), axis=1)  # the coordinate axis least along a: a perpendicular through it
-    axis[opposite] = np.cross(a[opposite], np.eye(3)[least[opposite]])
-    k = unit_rows(axis)
-    sine = np.where(opposite, 0.0, sine)
-    cosine = np.where(opposite & (cosine > 0.0), 1.0, np.where(opposite, -1.0, cosine))
-    kv = np.einsum("ij,ij->i", k, v)[:, None]
-    turned = v * cosine[:, None] + np.cross(k, v) * sine[:, None] + k * kv * (1.0 - cosine[:, None])
-    degenerate = ~(np.abs(a).sum(axis=1) > 0.0) | ~(np.abs(b).sum(axis=1) > 0.0) | ~(np.abs(v).sum(axis=1) > 0.0)
-    turned[degenerate] = old_result[move][degenerate]
-    out[move] = unit_rows(turned).astype(np.float32)
+    rows = [np.ascontiguousarray(x, dtype=np.float32) for x in (old_start, old_result, new_start)]
+    out = np.empty_like(rows[2])
+    _reapply_rows(*rows, out)
     return out
+
+
+@njit(cache=True)
+def _unit3(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    length = math.sqrt(x * x + y * y + z * z)
+    if length == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    return x / length, y / length, z / length, length
+
+
+@njit(cache=True)
+def _same(x: np.ndarray, y: np.ndarray, i: int) -> bool:
+    return x[i, 0] == y[i, 0] and x[i, 1] == y[i, 1] and x[i, 2] == y[i, 2]
+
+
+@njit(cache=True)
+def _reapply_rows(old_start: np.ndarray, old_result: np.ndarray, new_start: np.ndarray, out: np.ndarray) -> None:
+    for i in range(len(out)):
+        if _same(old_result, old_start, i):
+            out[i, 0], out[i, 1], out[i, 2] = new_start[i, 0], new_start[i, 1], new_start[i, 2]
+            continue
+        if _same(new_start, old_start, i):
+            out[i, 0], out[i, 1], out[i, 2] = old_result[i, 0], old_result[i, 1], old_result[i, 2]
+            continue
+        a0, a1, a2, la = _unit3(float(old_start[i, 0]), float(old_start[i, 1]), float(old_start[i, 2]))
+        b0, b1, b2, lb = _unit3(float(old_result[i, 0]), float(old_result[i, 1]), float(old_result[i, 2]))
+        v0, v1, v2, lv = _unit3(float(new_start[i, 0]), float(new_start[i, 1]), float(new_start[i, 2]))
+        if la == 0.0 or lb == 0.0 or lv == 0.0:
+            out[i, 0], out[i, 1], out[i, 2] = old_result[i, 0], old_result[i, 1], old_result[i, 2]
+            continue
+        k0, k1, k2, sine = _unit3(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+        cosine = a0 * b0 + a1 * b1 + a2 * b2
+        if sine < 1e-12 and cosine > 0.0:  # the same direction: no turn
+            k0, k1, k2, sine, cosine = 0.0, 0.0, 0.0, 0.0, 1.0
+        elif sine < 1e-12:  # opposite: a half turn about a perpendicular through a's least coordinate axis
+            if abs(a0) <= abs(a1) and abs(a0) <= abs(a2):
+                k0, k1, k2, _ = _unit3(0.0, a2, -a1)
+            elif abs(a1) <= abs(a2):
+                k0, k1, k2, _ = _unit3(-a2, 0.0, a0)
+            else:
+                k0, k1, k2, _ = _unit3(a1, -a0, 0.0)
+            sine, cosine = 0.0, -1.0
+        kv = (k0 * v0 + k1 * v1 + k2 * v2) * (1.0 - cosine)  # Rodrigues: v cos + (k x v) sin + k (k.v)(1 - cos)
+        r0, r1, r2, _ = _unit3(v0 * cosine + (k1 * v2 - k2 * v1) * sine + k0 * kv,
+                               v1 * cosine + (k2 * v0 - k0 * v2) * sine + k1 * kv,
+                               v2 * cosine + (k0 * v1 - k1 * v0) * sine + k2 * kv)
+        out[i, 0], out[i, 1], out[i, 2] = r0, r1, r2
 
 
 def unit_rows(vectors: np.ndarray) -> np.ndarray:
