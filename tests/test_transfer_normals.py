@@ -243,6 +243,9 @@ def test_fit_given_values_override_it_and_fit_brings_the_orientation():
     refit = transfer_normals.apply(doc, Options(proxy="ellipsoid", fit=True, **given))["proxy"]
     assert refit["fitted"] is True and refit["radii"] == [0.9, 0.6, 0.4] and refit["center"] == [0.1, 0.2, 0.3]
     np.testing.assert_array_equal(refit["rotation"], pure["rotation"])  # --fit: the orientation is the fit's
+    doc, _ = rotated_ellipsoid_document()
+    pinned = transfer_normals.apply(doc, Options(proxy="ellipsoid", fit=True, rotation=(1.0, 2.0, 3.0), **given))
+    assert pinned["proxy"]["fitted"] is False and pinned["proxy"]["rotation"] == [1.0, 2.0, 3.0]  # nothing of it used
 
 
 def test_cli_prints_the_fit_as_options_that_pin_it(tmp_path, capsys):

@@ -144,9 +144,9 @@ def _smoothed(target: Target, iterations: int) -> MeshProxy:
 
 
 def _analytic(options: Options, targets: list[Target]) -> tuple[Any, bool, np.ndarray]:
-    """``(proxy, fitted, rotation)``: the analytic proxy from the given parameters over fitted ones (fitted when
-    ``fit`` or when a required one is missing), and its orientation as the XYZ Euler angles (degrees) it was built
-    from, so that ``--rotation`` given those angles builds the same proxy."""
+    """``(proxy, fitted, rotation)``: the analytic proxy from the given parameters over fitted ones (a fit runs with
+    ``fit`` or when a required one is missing; ``fitted``: some parameter comes from it), and its orientation as the
+    XYZ Euler angles (degrees) it was built from, so that ``--rotation`` given those angles builds the same proxy."""
     from scipy.spatial.transform import Rotation
 
     needs = {"sphere": ("center", "radius"), "ellipsoid": ("center", "radii"), "plane": ("center", "axis"),
@@ -166,6 +166,7 @@ def _analytic(options: Options, targets: list[Target]) -> tuple[Any, bool, np.nd
             with warnings.catch_warnings():  # gimbal lock: the angles still give the same matrix
                 warnings.simplefilter("ignore")
                 parameters["rotation"] = Rotation.from_matrix(parameters["rotation"]).as_euler("xyz", degrees=True)
+        fitted = any(name not in given for name in parameters)  # something of the fit is used
     parameters.update(given)
     p = parameters
     angles = np.asarray(p.get("rotation", np.zeros(3)), dtype=np.float64)
