@@ -19,9 +19,9 @@ from __future__ import annotations
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numba import njit
 
 from toonprep.errors import require
+from toonprep.geometry.lazy_jit import njit
 
 BORDER_MODES = ("opposite", "repeat")
 

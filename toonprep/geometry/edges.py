@@ -24,10 +24,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from toonprep.errors import require
 from toonprep.geometry.adjacency import _cosine, edge_groups
+from toonprep.geometry.lazy_jit import njit
 
 CREASE = 1
 BORDER = 2
