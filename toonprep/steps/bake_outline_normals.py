@@ -221,6 +221,7 @@ class _Job:
     previous: np.ndarray | None = None  # the target channel's values where it holds data (TANGENT's w)
     notes: list[str] = field(default_factory=list)
     computed_normals: bool = False  # the primitive had no NORMAL: the computed one is written too
+    redirect: str = ""  # the note saying where next_free put the outline normals
     flat_normals: bool = False  # ... and it holds flat face normals
 
     @property
@@ -234,6 +235,10 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     prims = [p for p in doc.primitives(triangles_only=True) if "POSITION" in p.attributes and p.vertex_count > 0]
     jobs = [_prepare(prim, plan, options) for prim in prims]  # every refusal happens before any change
     notes: list[str] = []
+    for job in jobs:
+        if job.plan.channel != plan.channel:  # next_free: an engine reading plan.channel will not find it
+            notes.append(f"{job.prim.label}: {job.redirect}")
+            doc.notes.append(notes[-1])  # where a batch run lists what each file needs the user to hear
     results = _outline_by_scope(doc, prims, options, notes)
     rows = [_store(job, options, *results[i]) for i, job in enumerate(jobs)]
     doc.record_step(NAME, dataclasses.asdict(options))
@@ -254,7 +259,8 @@ def remove(doc: Document) -> dict[str, Any]:
     """Undo every bake in ``doc``: remove the channels bake-outline-normals wrote (the outline channel and its
     morph deltas, a generated NORMAL or TANGENT, added COLOR/TEXCOORD sets), put back the channels it replaced
     (the same accessors, so the same JSON and bytes as in its input, at their place among the attributes), and
-    drop its record. Returns ``{"primitives": n, "restored": [channel, ...]}`` (n = primitives that had a bake)."""
+    drop its record (and ``primitive.extras`` where the bake created it; ``asset.extras`` when it is left empty).
+    Returns ``{"primitives": n, "restored": [channel, ...]}`` (n = primitives that had a bake)."""
     count, restored = 0, []
     for prim in doc.primitives(triangles_only=False):
         if _record(prim) is not None or _kept(prim):
@@ -325,7 +331,7 @@ def _unbake(prim: Primitive, prune: bool = True) -> list[str]:
         owned.pop(key, None)
     if prune and not owned:
         del prim.json["extras"]["toonprep"]
-        if not prim.json["extras"]:
+        if not prim.json["extras"] and record.get("extras_created") is True:
             del prim.json["extras"]
     return restored
 
@@ -371,7 +377,8 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
         free = _next_free(view, channel)
         if options.next_free and plan.target in ("color", "uv"):
             job.plan = plan = _retargeted(plan, free)
-            job.notes.append(f"{channel} holds {occupant}: outline normals stored in {plan.channel} instead")
+            job.redirect = f"{channel} holds {occupant}: outline normals stored in {plan.channel} instead"
+            job.notes.append(job.redirect)
             channel, occupant = plan.channel, None
         else:
             raise ToonprepError(f"{prim.label}: {channel} already holds {occupant}; pass --overwrite to replace it "
@@ -672,6 +679,7 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
            ) -> dict[str, Any]:
     prim, plan = job.prim, job.plan
     view, targets = _restored(prim)
+    created = "extras" not in prim.json or (_record(prim) or {}).get("extras_created") is True
     entries: dict[str, dict[str, Any]] = {RECORD: {}}
     entries.update(_keep_original(prim, view, targets, plan.channel))  # the channel this bake replaces
     owned = prim.toonprep_extras()
@@ -715,6 +723,8 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
         job.notes.append(f"{plan.channel}'s previous data is kept in the file (restored when the bake is redone "
                          f"elsewhere or removed)")
     entries[RECORD] = {"channels": written, "space": plan.space, "encoding": plan.encoding, "scope": options.scope}
+    if created:
+        entries[RECORD]["extras_created"] = True  # the primitive had no extras: remove() drops them again
     items = [(k, v) for k, v in owned.items() if k not in entries]
     owned.clear()
     owned.update(items[:place] + list(entries.items()) + items[place:])
