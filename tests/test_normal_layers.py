@@ -324,3 +324,18 @@ def test_entries_written_before_layers_had_places_still_stack(tmp_path):
     transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=2, factor=0.5))
     assert _normals(doc).tobytes() == before.tobytes()
     assert json.dumps(entries, sort_keys=True).count('"accessor"') == 2
+
+
+@pytest.mark.parametrize("entry", [{"layer": 0}, {"accessor": "x"}, {"accessor": 999}, {"accessor": True}, "edit"])
+def test_a_malformed_layer_is_one_error_line(tmp_path, capsys, entry):
+    positions, faces = _ball()
+    doc = new_document("test")
+    add_mesh(doc, "Ball", {"POSITION": positions, "NORMAL": positions}, faces)
+    doc.json["meshes"][0]["primitives"][0]["extras"] = {"toonprep": {"edit-normals": entry}}
+    path, out = tmp_path / "bad.glb", tmp_path / "out.glb"
+    doc.save(path)
+    capsys.readouterr()
+    assert main(["edit-normals", str(path), "-o", str(out), "smooth"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("toonprep: error: "), err
+    assert not out.exists()

@@ -59,9 +59,9 @@ def layers(prim: Primitive) -> list[Layer]:
         step = key.partition(":")[0]
         if step not in LAYER_STEPS:
             continue
-        start = entry.get("accessor") if isinstance(entry, dict) else _UNWRITTEN
-        require(start is None or (isinstance(start, int) and start >= 0),
-                f"{prim.label}: malformed toonprep normal layer {key!r}")
+        start = entry.get("accessor", _UNWRITTEN) if isinstance(entry, dict) else _UNWRITTEN
+        require(start is None or (isinstance(start, int) and not isinstance(start, bool) and start >= 0),
+                f"{prim.label}: malformed toonprep normal layer {key!r} (extras.toonprep)")
         place = entry.get("layer")
         if not isinstance(place, int) or isinstance(place, bool):  # written before layers had places
             place = (recorded.index(step) if step in recorded else -1) - len(recorded) - 1
