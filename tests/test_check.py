@@ -108,8 +108,8 @@ def test_stale_tangent_frame_after_a_normal_edit(models_dir, tmp_path):
     lines = [f["line"] for f in check_document(load(path))["findings"]]
     assert any("stale frame" in line and "edit-normals" in line for line in lines), lines
     # an object-space bake is not stale after the same edit
-    path = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "preset": "threejs"},
-                                        {"name": "edit-normals", "operation": "flatten", "axis": [0.0, 1.0, 0.0]}], name="b.glb")
+    flatten = {"name": "edit-normals", "operation": "flatten", "axis": [0.0, 1.0, 0.0]}
+    path = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "preset": "threejs"}, flatten], name="b.glb")
     assert check_document(load(path))["ok"]
 
 

@@ -9,7 +9,7 @@ import json
 import browser
 import numpy as np
 import pytest
-from test_compress import CASES, _bake, _assert_close
+from test_compress import _assert_close, _bake
 
 from toonprep.gltf import load
 from toonprep.gltf.encode_compressed import Compression

@@ -267,7 +267,8 @@ def _encode_meshopt(layout: _Layout, settings: Compression) -> None:
         if stride is not None:
             view["byteStride"] = stride
         view["target"] = acc.TARGET_ELEMENT_ARRAY_BUFFER if mode != "ATTRIBUTES" else acc.TARGET_ARRAY_BUFFER
-        ext: dict[str, Any] = {"buffer": 0, "byteLength": len(data), "byteStride": size, "count": len(stored), "mode": mode}
+        ext: dict[str, Any] = {"buffer": 0, "byteLength": len(data), "byteStride": size, "count": len(stored),
+                               "mode": mode}
         if filter_name != "NONE":
             ext["filter"] = filter_name
         view["extensions"] = {MESHOPT: ext}
@@ -436,6 +437,10 @@ def _draco_primitive(DracoPy: Any, layout: _Layout, prim: dict[str, Any], where:
             raise ToonprepError(f"{where}: Draco did not give back {name} exactly; use --compress meshopt")
     position_accessor = accessors[attributes["POSITION"]]
     position_accessor["min"], position_accessor["max"] = acc.value_bounds(out_points.astype(np.float32))
+    normal_accessor = accessors[attributes["NORMAL"]] if normals is not None else {}
+    if "min" in normal_accessor or "max" in normal_accessor:  # quantized: the bounds move with the data
+        normal_accessor["min"], normal_accessor["max"] = acc.value_bounds(
+            np.asarray(decoded.normals, np.float32).reshape(count, 3))
     for index in list(attributes.values()) + ([prim["indices"]] if "indices" in prim else []):
         accessors[index].pop("bufferView", None)
         accessors[index].pop("byteOffset", None)
