@@ -13,7 +13,9 @@ lighting NORMAL is left as it is. Computation (:mod:`toonprep.geometry.weld`, :m
   already has two identical corners (it has zero area and contributes nothing either way).
 * A vertex left without a direction (only degenerate triangles; front and back of a welded double-sided sheet
   cancelling) keeps its own NORMAL, else the normal of a face it belongs to. A primitive without NORMAL gets one
-  first (see :func:`missing_normals`), written to the file, and the report says so.
+  first (see :func:`missing_normals`), written to the file with a NORMAL delta for every morph target that moves
+  positions (the generated normals of the morphed shape, of the same kind, minus the base's), and the report says
+  so.
 * Morph targets: for each target that moves positions, the outline normals of the morphed shape (same welding) are
   encoded like the base, and their difference from the stored base is written as that target's delta of the channel,
   so at weight 1 the channel decodes exactly to the morphed shape's encoding (octahedral codes blend linearly, so
@@ -24,19 +26,30 @@ Storage (``target``; defaults per target in parentheses; :data:`DECODE` gives ea
 * ``attribute``: float VEC3 ``name`` (``_OUTLINE_NORMAL``), object space (or tangent space).
 * ``tangent``: TANGENT.xyz = outline normal (object space), w kept from an existing TANGENT, else 1.
 * ``color[:N]``: COLOR_N VEC4 (unorm8; or unorm16, float): ``rgb = n * 0.5 + 0.5`` in tangent space (or object),
-  alpha = ``width`` (a constant, or copied from a channel), else the existing alpha, else 1.
+  alpha = ``width`` (a constant, or copied from a channel); without one, the alpha where it holds a width toonprep
+  knows (an earlier bake's, or a mask ``toonprep paint`` recorded in ``extras.toonprep.paint_masks``), else the
+  preset's width (``liltoon``: 1), else the existing alpha, else 1.
 * ``uv[:N]``: TEXCOORD_N octahedral (float ``[-1, 1]``, or unorm16 ``[0, 1]`` read as ``e * 2 - 1``), tangent space
   (or object).
 
 Tangent space uses the vertex's TANGENT frame as shaders build it (``N``, ``T``, ``B = cross(N, T) * w``,
-:func:`toonprep.geometry.tangents.to_tangent_space`). Without TANGENT, MikkTSpace-style tangents are generated from
-NORMAL and the normal texture's TEXCOORD (v flipped, glTF convention) and written too. COLOR_N and TEXCOORD_N sets
-must be contiguous in glTF, so missing lower sets are added (COLOR white, TEXCOORD zero) and reported.
+:func:`toonprep.geometry.tangents.to_tangent_space`). Without TANGENT, one is generated and written: MikkTSpace-style
+from NORMAL and the normal texture's TEXCOORD (TEXCOORD_0 without one; v flipped, glTF convention), or, where that
+TEXCOORD is missing (or is the target), from NORMAL alone (:func:`toonprep.geometry.tangents.basis_tangents`, the
+branchless orthonormal basis of Duff et al. 2017: deterministic, the same tangent for the same normal); the report
+row's ``tangent_frame`` and notes say which. COLOR_N and TEXCOORD_N sets must be contiguous in glTF: a set beyond
+the next free one is refused unless ``fill_sets`` (the ``unity-uv`` preset) adds the missing lower sets (COLOR
+white, TEXCOORD zero), which the report lists.
 
-Safety: a channel that holds data toonprep did not write is replaced only with ``overwrite``; so is TANGENT for the
-``tangent`` target when the material has a normal texture. What a run wrote is listed in
-``primitive.extras.toonprep.outline_normals``; a rerun replaces it (and removes what it no longer writes), so running
-twice gives the same file.
+Safety: a channel that holds data toonprep did not write is replaced only with ``overwrite`` (``next_free`` stores
+COLOR/TEXCOORD outline normals in the next free set instead); so is TANGENT for the ``tangent`` target when the
+material has a normal texture. A COLOR set that is constant white (exporters' default) or that ``toonprep paint``
+created for a width mask holds no such data. Nothing is lost for good: the replaced channel (its accessor and its
+morph deltas, untouched) is kept in ``primitive.extras.toonprep["outline_normals.original.CHANNEL"]`` (and
+``...CHANNEL.target.T``) and put back, at its place among the attributes, when a later bake no longer writes that
+channel, or by :func:`remove`. What a run wrote is listed in ``primitive.extras.toonprep.outline_normals``; a rerun
+first undoes it (the same as :func:`remove` does for one primitive), so running twice gives the same file, and
+replacing a channel once authorises its later re-bakes.
 """
 
 from __future__ import annotations
