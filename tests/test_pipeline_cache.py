@@ -30,6 +30,7 @@ from pipeline_assets import (
 
 import toonprep as toonprep_package
 from toonprep.gltf import load
+from toonprep.pipeline import cache as cache_module
 from toonprep.pipeline import load_pipeline, plan_outputs
 from toonprep.pipeline.batch import verdicts
 from toonprep.pipeline.cache import CACHE_FOLDER, Cache
@@ -109,6 +110,8 @@ def test_every_part_of_the_key_is_checked(tmp_path, monkeypatch):
     assert set(reasons(options).values()) == {"pipeline steps or options changed"}
     proxy.write_bytes(proxy.read_bytes() + b"  ")  # the transfer step's own input file
     assert reasons()["a00.glb"] == "pipeline steps or options changed"
+    monkeypatch.setattr(cache_module, "code_digest", lambda: "edited source")
+    assert reasons()["a00.glb"] == f"toonprep's code changed (same version {toonprep_package.__version__})"
     before = toonprep_package.__version__
     monkeypatch.setattr(toonprep_package, "__version__", "99.0")
     assert reasons()["a00.glb"] == f"toonprep version changed ({before} -> 99.0)"

@@ -91,13 +91,17 @@ def run_batch(
                 result.update(status="failed", reason=verdict.reason)
             else:
                 result.update(status=verdict.status, reason=verdict.reason)
-                if cache is not None and verdict.key is not None:
+                if verdict.key is not None and result.pop("code", None) != verdict.key["code"]:
+                    result.setdefault("notes", []).append(
+                        f"not cached: worker {result.get('worker')} runs other toonprep code than this client")
+                elif cache is not None and verdict.key is not None:
                     stored = {k: result[k] for k in ("steps", "notes") if k in result}
                     try:
                         cache.record(target, verdict.key, result.pop("files"), stored)
                     except ToonprepError as err:  # the output stands; it is only redone next time
                         result.setdefault("notes", []).append(f"not cached: {err}")
             result.pop("files", None)
+            result.pop("code", None)
             produced[index] = result
             yield result
         # worker deaths are known once every task is done: annotate the results already handed out

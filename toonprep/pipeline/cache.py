@@ -4,9 +4,11 @@ The key of one asset is four sha256 digests, kept apart so that a miss can say w
 
     input       the input file's bytes
     references  every file the input references (glTF buffer and image URIs, as ``uri -> digest``)
-    pipeline    the resolved steps and options (every default filled in), the output suffix, and the bytes of the
-                files the steps read themselves (a transfer-normals ``mesh:PROXY.glb`` and what it references)
+    pipeline    the resolved steps and options (every default filled in), the output suffix and compression, and
+                the bytes of the files the steps read themselves (a transfer-normals ``mesh:PROXY.glb`` and what it
+                references)
     version     ``toonprep.__version__``
+    code        a digest of toonprep's own source files (a development checkout changes without a new version)
 
 One entry per output file, ``CACHE/entries/<sha256 of the output's absolute path>.json``::
 
@@ -23,6 +25,7 @@ partial or foreign output. Failed assets get no entry (they are tried again on t
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from dataclasses import dataclass
@@ -99,9 +102,11 @@ def _step_files(name: str, options: Any) -> list[Path]:
 
 
 def pipeline_digest(pipeline: Any) -> str:
-    """Digest of what decides the output besides the asset: resolved steps and options, suffix, step files."""
-    parts: dict[str, Any] = {"steps": _plain(pipeline.steps), "suffix": pipeline.suffix, "files": {},
-                             "compress": repr(getattr(pipeline, "compress", None))}
+    """Digest of what decides the output besides the asset: every compared field of the :class:`Pipeline` (resolved
+    steps and options, suffix, compression, ...) but the input patterns, and the files the steps read."""
+    parts: dict[str, Any] = {f.name: _plain(getattr(pipeline, f.name)) for f in dataclasses.fields(pipeline)
+                             if f.compare and f.name != "include"}
+    parts["files"] = {}
     for step in pipeline.steps:
         for path in _step_files(step[0], step[1]):
             parts["files"][str(path)] = file_digest(path)
@@ -119,7 +124,16 @@ def asset_key(source: Path, pipeline_hash: str) -> dict[str, Any]:
     except OSError as err:
         raise ToonprepError(f"cannot read {str(source)!r}: {err.strerror}") from None
     references = {uri: file_digest(path) for uri, path in referenced_files(source, data)}
-    return {"input": digest(data), "references": references, "pipeline": pipeline_hash, "version": __version__}
+    return {"input": digest(data), "references": references, "pipeline": pipeline_hash, "version": __version__,
+            "code": code_digest()}
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """Digest of toonprep's own Python source: a development checkout changes code without changing its version."""
+    package = Path(__file__).resolve().parents[1]
+    parts = [f"{p.relative_to(package).as_posix()}\0{digest(p.read_bytes())}" for p in sorted(package.rglob("*.py"))]
+    return digest("\n".join(parts).encode())
 
 
 def output_files(target: Path) -> dict[str, str | None]:
@@ -144,6 +158,8 @@ def _why_changed(old: dict[str, Any], new: dict[str, Any]) -> str | None:
     """The first key component that differs, in words; None when the keys match."""
     if old.get("version") != new["version"]:
         return f"toonprep version changed ({old.get('version')} -> {new['version']})"
+    if old.get("code") != new["code"]:
+        return f"toonprep's code changed (same version {new['version']})"
     if old.get("pipeline") != new["pipeline"]:
         return "pipeline steps or options changed"
     if old.get("input") != new["input"]:

@@ -46,7 +46,7 @@ def run_task(task: AssetTask) -> dict[str, Any]:
     ``steps``, ``notes`` and ``files`` (output digests, see :func:`toonprep.pipeline.cache.output_files`), or
     ``error``; plus ``picture`` (its path) or ``picture_error`` when a picture was asked for."""
     from . import process_file
-    from .cache import output_files
+    from .cache import code_digest, output_files
 
     start = time.perf_counter()
     result: dict[str, Any] = {"index": task.index, "input": str(task.source), "output": str(task.target),
@@ -56,6 +56,7 @@ def run_task(task: AssetTask) -> dict[str, Any]:
             result.update(process_file(task.source, task.target, task.pipeline))
             if "error" not in result:
                 result["files"] = output_files(task.target)
+                result["code"] = code_digest()  # the client caches only what its own code would have written
         except OSError as err:  # a write that failed below the document layer (disk full, permissions)
             result["error"] = f"cannot write {task.target.name}: {err.strerror or err}"
         except Exception as err:  # a bug in a step: this asset fails, the others go on
