@@ -66,7 +66,7 @@ def run_batch(
     found = verdicts(pipeline, plan, cache, force)
     tasks: list[AssetTask] = []
     for index, ((source, target), verdict) in enumerate(zip(plan, found, strict=True)):
-        picture = picture_path(pictures, verdict, target) if pictures is not None else None
+        picture = picture_path(pictures, verdict, target).absolute() if pictures is not None else None
         if verdict.status == "cached":
             result = _cached_result(index, source, target, verdict)
             if picture is not None and picture.is_file():
