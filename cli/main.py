@@ -31,6 +31,7 @@ COMMAND_MODULES = [
     "bake_ramp",
     "preview",
     "paint",
+    "view",
     "run",
 ]
 

@@ -179,7 +179,8 @@ def run(
     if raw["error"]:
         log = "\n".join(f"  [{m['type']}] {m['text']}" for m in result.console[-40:])
         errors = "\n".join(result.page_errors[-10:])
-        pytest.fail(f"browser job failed: {raw['error']}\nconsole:\n{log}\npage errors:\n{errors}\nfailed: {result.failed}")
+        pytest.fail(f"browser job failed: {raw['error']}\nconsole:\n{log}\npage errors:\n{errors}\n"
+                    f"failed: {result.failed}")
     return result
 
 
