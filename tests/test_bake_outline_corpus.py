@@ -86,6 +86,32 @@ def restored_difference(restored: bytes, plain: bytes) -> str | None:
     return None
 
 
+def embeds_images(source: Path) -> bool:
+    """A .gltf whose images are files: its first .glb output embeds them (the document layer's doing)."""
+    return any("uri" in image for image in load(source).json.get("images", []))
+
+
+def same_file(a: bytes, b: bytes, renumbered_views: bool) -> bool:
+    """The same bytes; or, with ``renumbered_views``, the same BIN chunk and the same JSON once every bufferView
+    reference is replaced by the (offset, length) it names (an embedded image's view is numbered after the baked
+    views in the first output and before them once lifted: the same bytes in the same place)."""
+    if a == b:
+        return True
+    if not renumbered_views or chunk_bin(a) != chunk_bin(b):
+        return False
+    return placed(a) == placed(b)
+
+
+def placed(glb: bytes) -> dict:
+    gltf = json.loads(glb[20:20 + struct.unpack("<I", glb[12:16])[0]])
+    views = gltf.pop("bufferViews", [])
+    for holder in [*gltf.get("accessors", []), *gltf.get("images", [])]:
+        if "bufferView" in holder:
+            view = views[holder["bufferView"]]
+            holder["bufferView"] = (view.get("byteOffset", 0), view["byteLength"], view.get("byteStride"))
+    return gltf
+
+
 def chunk_bin(glb: bytes) -> bytes:
     length = struct.unpack("<I", glb[12:16])[0]
     return glb[20 + length:]
@@ -107,17 +133,23 @@ def test_every_preset_on_every_corpus_file(tmp_path, capsys, preset):
         out = tmp_path / f"{k}.glb"
         status = main(["bake-outline-normals", str(source), "--preset", preset, "-o", str(out), "-q"])
         err = capsys.readouterr().err.strip().splitlines()
+        flags = []
         if holds_data(source, preset):
             refused.append(name)
             if status != 2 or len(err) != 1 or "--overwrite" not in err[0] or out.exists():
                 failures.append(f"{name}: expected one refusal line, got {status} {err}")
                 continue
-            status = main(["bake-outline-normals", str(source), "--preset", preset, "--overwrite", "-o", str(out),
-                           "-q"])
+            flags = ["--overwrite"]
+            status = main(["bake-outline-normals", str(source), "--preset", preset, *flags, "-o", str(out), "-q"])
             err = capsys.readouterr().err.strip().splitlines()
         if status != 0:
             failures.append(f"{name}: exit {status}: {err}")
             continue
+        twice = tmp_path / f"{k}.twice.glb"
+        main(["bake-outline-normals", str(out), "--preset", preset, *flags, "-o", str(twice), "-q"])
+        capsys.readouterr()
+        if not twice.exists() or not same_file(twice.read_bytes(), out.read_bytes(), embeds_images(source)):
+            failures.append(f"{name}: baking the output again does not give the same file")
         baked = load(out)
         reference = load(source)
         apply(reference, Options())

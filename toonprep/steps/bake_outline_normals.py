@@ -252,7 +252,7 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
         if job.plan.channel != plan.channel:  # next_free: an engine reading plan.channel will not find it
             notes.append(f"{job.prim.label}: {job.redirect}")
             doc.notes.append(notes[-1])  # where a batch run lists what each file needs the user to hear
-    results = _outline_by_scope(doc, prims, options, notes)
+    results = _outline_by_scope(doc, prims, [job.normals for job in jobs], options, notes)
     rows = [_store(job, options, *results[i]) for i, job in enumerate(jobs)]
     doc.record_step(NAME, dataclasses.asdict(options))
     changed = sum(row["changed"] for row in rows)
@@ -279,13 +279,14 @@ def remove(doc: Document) -> dict[str, Any]:
         if _record(prim) is not None or _kept(prim):
             count += 1
             restored += _unbake(prim)
-    record = doc.json.get("asset", {}).get("extras", {})
-    steps = record.get("toonprep", {}).get("steps") if isinstance(record.get("toonprep"), dict) else None
+    extras = doc.json.get("asset", {}).get("extras")
+    record = extras.get("toonprep") if isinstance(extras, dict) else None
+    steps = record.get("steps") if isinstance(record, dict) else None
     if isinstance(steps, list):
         steps[:] = [s for s in steps if not (isinstance(s, dict) and s.get("name") == NAME)]
-        if not steps:
-            del record["toonprep"]
-            if not record:
+        if not steps and set(record) <= {"version", "steps"}:
+            del extras["toonprep"]
+            if not extras:
                 del doc.json["asset"]["extras"]
     return {"primitives": count, "restored": restored}
 
@@ -410,6 +411,8 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
                                 f"--fill-sets to add them ({'white' if prefix == 'COLOR' else 'zero'})")
     if channel in view:
         job.previous = prim.doc.read_accessor(view[channel])
+        require(job.previous.shape[0] == prim.vertex_count,
+                f"{prim.label}: {channel} has {job.previous.shape[0]} values for {prim.vertex_count} vertices")
     if plan.space == "tangent":
         _tangent_frame(job)
     if isinstance(plan.width, str):
@@ -534,9 +537,14 @@ def _generated_normals(positions: np.ndarray, triangles: np.ndarray, flat: bool 
 
 
 def _record(prim: Primitive) -> dict[str, Any] | None:
+    """``extras.toonprep.outline_normals`` (what the previous bake wrote), its ``channels`` a list of names."""
     extras = prim.json.get("extras")
-    entry = extras.get("toonprep", {}).get(RECORD) if isinstance(extras, dict) else None
-    return entry if isinstance(entry, dict) else None
+    owned = extras.get("toonprep") if isinstance(extras, dict) else None
+    entry = owned.get(RECORD) if isinstance(owned, dict) else None
+    if not isinstance(entry, dict):
+        return None
+    channels = entry.get("channels")
+    return {**entry, "channels": [c for c in channels if isinstance(c, str)] if isinstance(channels, list) else []}
 
 
 def _normal_texture(prim: Primitive) -> dict[str, Any] | None:
@@ -585,9 +593,10 @@ def _read_width(prim: Primitive, source: str) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------------------ computing
 def _outline_by_scope(
-    doc: Document, prims: list[Primitive], options: Options, notes: list[str]
+    doc: Document, prims: list[Primitive], normals: list[np.ndarray], options: Options, notes: list[str]
 ) -> list[tuple[np.ndarray, dict[int, np.ndarray], int]]:
-    """Per primitive: (outline normals (n, 3) float32 object space, {target: morphed outline normals}, groups)."""
+    """Per primitive: (outline normals (n, 3) float32 object space, {target: morphed outline normals}, groups).
+    ``normals``: each primitive's lighting normals (its NORMAL, or the one bake generates), the fallback direction."""
     by_mesh: dict[int, list[int]] = {}
     for i, prim in enumerate(prims):
         by_mesh.setdefault(prim.mesh_index, []).append(i)
@@ -611,17 +620,17 @@ def _outline_by_scope(
         sets = ([scene] if scene else []) + [[(i, None) for i in by_mesh[m]] for m in alone]
     results: list[Any] = [None] * len(prims)
     for members in sets:
-        for i, result in _bake_set([prims[i] for i, _ in members], [m for _, m in members], options):
+        for i, result in _bake_set([prims[i] for i, _ in members], [normals[i] for i, _ in members],
+                                   [m for _, m in members], options):
             results[members[i][0]] = result
     return results
 
 
 def _bake_set(
-    prims: list[Primitive], matrices: list[np.ndarray | None], options: Options
+    prims: list[Primitive], normals: list[np.ndarray], matrices: list[np.ndarray | None], options: Options
 ) -> list[tuple[int, tuple[np.ndarray, dict[int, np.ndarray], int]]]:
     """Weld the primitives together (in world space where a matrix is given) and compute their outline normals."""
     base = [prim.positions for prim in prims]
-    normals = [prim.normals for prim in prims]
     triangles, start = [], 0
     for prim, matrix in zip(prims, matrices, strict=True):
         tri = prim.triangles + start
