@@ -4,7 +4,6 @@ channel within the stated bound of the uncompressed bake, skins, animations and 
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 
@@ -78,20 +77,36 @@ def assert_within_bounds(plain, packed, settings: Compression, draco: bool = Fal
     assert len(prims_a) == len(prims_b)
     for pa, pb in zip(prims_a, prims_b, strict=True):
         assert sorted(pa.attributes) == sorted(pb.attributes), pa.label
-        np.testing.assert_array_equal(pa.triangles, pb.triangles)
+        # Draco gives a primitive that uses part of a shared vertex buffer only its own vertices: compare corners
+        ia, ib = _corners(pa), _corners(pb)
+        if pa.vertex_count == pb.vertex_count:
+            np.testing.assert_array_equal(ia, ib)
+        else:
+            assert draco and pb.vertex_count < pa.vertex_count and len(ia) == len(ib)
+        same = np.zeros(pb.vertex_count, np.int64)
+        same[ib] = ia  # vertex of packed -> vertex of plain
+        np.testing.assert_array_equal(same[ib], ia)
         extras_a = pa.json.get("extras", {}).get("toonprep", {})
         extras_b = pb.json.get("extras", {}).get("toonprep", {})
         assert sorted(extras_a) == sorted(extras_b)
         if "adjacency" in extras_a:
             np.testing.assert_array_equal(plain.read_accessor(extras_a["adjacency"]["accessor"]),
-                                          packed.read_accessor(extras_b["adjacency"]["accessor"]))
+                                          same[packed.read_accessor(extras_b["adjacency"]["accessor"])])
         for name in pa.attributes:
-            _assert_close(name, pa.attribute(name), pb.attribute(name), settings, draco, pa)
+            _assert_close(name, pa.attribute(name)[ia], pb.attribute(name)[ib], settings, draco, pa)
         assert pa.target_count == pb.target_count
         for t in range(pa.target_count):
             for name in pa.json["targets"][t]:
                 a, b = pa.target_attribute(t, name), pb.target_attribute(t, name)
-                _assert_close("target", a, b, settings, draco, pa)
+                _assert_close("target", a[ia], b[ib], settings, draco, pa)
+
+
+def _corners(prim):
+    """The vertex of every corner: triangles, or the index sequence of points and lines."""
+    if prim.mode in (4, 5, 6):
+        return prim.triangles.reshape(-1)
+    indices = prim.json.get("indices")
+    return np.arange(prim.vertex_count) if indices is None else prim.doc.read_accessor(indices).astype(np.int64)
 
 
 def _structure(value):
@@ -270,3 +285,53 @@ def test_pipeline_file_compress(models_dir, tmp_path):
     for bad in ({"compress": "zip"}, {"quantize_normal": 12}, {"compress": "meshopt", "quantize_normal": 30}):
         with pytest.raises(ToonprepError):
             pipeline_from_dict({"pipeline": bad, "step": [{"name": "build-adjacency"}]})
+
+
+#: corpus files each method refuses (one line, nothing written), and why
+REFUSED = {"draco": {"SimpleSparseAccessor.gltf": "sparse", "pirate_quantized.glb": "signed-integer"}, "meshopt": {}}
+
+
+@pytest.mark.parametrize("method", ["meshopt", "draco"])
+def test_whole_corpus(models_dir, tmp_path, method):
+    """Every corpus file (as it is, no step) compresses within the bounds with no new validator issue, or is
+    refused for a stated reason; Draco's per-primitive copies of a shared vertex buffer keep only their vertices."""
+    from conftest import CORPUS
+
+    from toonprep.errors import ToonprepError
+
+    settings, written = Compression(method), {}
+    for source in CORPUS:
+        out = tmp_path / f"{source.stem}.glb"
+        try:
+            load(source).save(out, compress=settings)
+        except ToonprepError as err:
+            assert REFUSED[method].get(source.name, "-") in str(err), (source.name, str(err))
+            assert not out.exists()
+            continue
+        assert source.name not in REFUSED[method]
+        assert_within_bounds(load(source), load(out), settings, draco=method == "draco")
+        written[source] = out
+    reports = validator.validate_many([*written, *written.values()])
+    for source, out in written.items():
+        assert validator.new_issues(reports[source], reports[out]) == [], source.name
+    cake = written.get(next((p for p in CORPUS if p.name == "cakeBirthday.glb"), None))
+    if cake is not None:  # 42 primitives over shared vertex buffers: smaller, not 42 copies
+        assert cake.stat().st_size < (models_dir / "cakeBirthday.glb").stat().st_size
+
+
+def test_draco_leaves_data_a_lines_primitive_shares(models_dir, tmp_path):
+    """A lines primitive (not Draco'd) sharing POSITION with a triangle primitive keeps its plain POSITION."""
+    doc = load(models_dir / "Box.glb")
+    mesh = doc.json["meshes"][0]
+    triangles = mesh["primitives"][0]
+    mesh["primitives"].append({"attributes": {"POSITION": triangles["attributes"]["POSITION"]},
+                               "indices": triangles["indices"], "mode": 1})
+    source = tmp_path / "lines.glb"
+    doc.save(source)
+    out = tmp_path / "draco.glb"
+    load(source).save(out, compress=Compression("draco"))
+    gltf = container.parse_glb(out.read_bytes())[0]
+    lines = gltf["meshes"][0]["primitives"][1]
+    assert "extensions" not in lines and "bufferView" in gltf["accessors"][lines["attributes"]["POSITION"]]
+    assert validator.problems(validator.validate(out)) == {}
+    assert_within_bounds(load(source), load(out), Compression("draco"), draco=True)

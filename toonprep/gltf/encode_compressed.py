@@ -23,8 +23,9 @@ meshopt (:data:`MESHOPT`), per accessor, by what it holds:
 Draco (:data:`DRACO`), per triangle-list primitive, vertex order and triangles preserved (so morph targets, which
 stay plain accessors, and adjacency buffers keep matching): POSITION quantized to ``position_bits`` over its
 bounding cube (within ``extent / 2^bits``), NORMAL at ``normal_bits`` (Draco's octahedral quantization), every
-other attribute as a lossless generic attribute. Refused: signed-integer attributes (DracoPy cannot store them),
-an attribute accessor shared by two primitives, and any primitive whose decoded data differs from what was encoded.
+other attribute as a lossless generic attribute. An accessor two primitives share is given to each as
+its own copy. Refused: signed-integer attributes (DracoPy cannot store them), sparse attributes, and any primitive
+whose decoded data differs from what was encoded.
 """
 
 from __future__ import annotations
@@ -112,12 +113,15 @@ class _Layout:
 
     def __init__(self, gltf: dict[str, Any], binary: bytes):
         self.gltf, self.binary = gltf, binary
-        self.blocks: list[bytes] = []  # compressed bytes, in order, for buffer 0
-        self.block_views: list[tuple[dict[str, Any], int]] = []  # (view or draco extension, block number)
+        self.blocks: list[tuple[dict[str, Any], dict[str, Any], bytes]] = []  # (gets byteOffset, its view, bytes)
+        self.replaced: set[int] = set()  # accessors this encoder replaced: dropped once nothing names them
         self.fallback = 0  # bytes of the meshopt fallback buffer
         self.used: set[str] = set()
+        self.pending: dict[int, bytes] = {}  # plain views added here (placed as blocks), by view index
 
     def view(self, index: int) -> memoryview:
+        if index in self.pending:
+            return memoryview(self.pending[index])
         view = self.gltf["bufferViews"][index]
         if view.get("buffer", 0) != 0:
             raise ToonprepError(f"bufferView {index} is not in the file's one buffer: cannot compress")
@@ -133,19 +137,43 @@ class _Layout:
             self.view(accessor["bufferView"]), accessor.get("byteOffset", 0), accessor["count"], stride, layout
         )
 
-    def add_block(self, data: bytes, holder: dict[str, Any]) -> None:
-        self.block_views.append((holder, len(self.blocks)))
-        self.blocks.append(data)
+    def add_accessor(self, values: np.ndarray, template: dict[str, Any], vertex: bool) -> int:
+        """A new plain accessor like ``template`` (type, component type, normalized) holding ``values`` as stored."""
+        accessor = {k: template[k] for k in ("componentType", "normalized", "type", "name") if k in template}
+        layout = acc.layout_of(accessor)
+        stride = acc.element_stride(layout, vertex)
+        data = acc.pack_elements(values, layout, stride)
+        view: dict[str, Any] = {"buffer": 0, "byteLength": len(data)}
+        if stride != layout.element_bytes:
+            view["byteStride"] = stride
+        self.gltf["bufferViews"].append(view)
+        self.pending[len(self.gltf["bufferViews"]) - 1] = data
+        self.add_block(data, view)
+        accessor.update(bufferView=len(self.gltf["bufferViews"]) - 1, count=len(values))
+        if "min" in template or "max" in template:
+            accessor["min"], accessor["max"] = acc.value_bounds(values)
+        self.gltf["accessors"].append(accessor)
+        return len(self.gltf["accessors"]) - 1
+
+    def add_block(self, data: bytes, holder: dict[str, Any], view: dict[str, Any] | None = None) -> None:
+        """Bytes to place at the start of buffer 0; ``holder`` (``view``, or its meshopt extension) gets the offset.
+        Placed only if the view is still used when the layout is finished."""
+        self.blocks.append((holder, holder if view is None else view, data))
 
     def finish(self) -> tuple[dict[str, Any], bytes]:
-        """Drop views nothing uses any more, place blocks then kept views in buffer 0, add the fallback buffer."""
-        from .document import _view_refs, index_compaction
+        """Drop replaced accessors and views nothing uses any more, place the blocks then the kept views in buffer 0,
+        add the fallback buffer."""
+        from .document import _accessor_refs, _view_refs, index_compaction
 
         gltf = self.gltf
+        dead_accessors = self.replaced - {value for _, _, value in _accessor_refs(gltf)}
+        if dead_accessors:
+            renumber = index_compaction(len(gltf["accessors"]), dead_accessors)
+            gltf["accessors"] = [a for i, a in enumerate(gltf["accessors"]) if i not in dead_accessors]
+            for holder, key, value in list(_accessor_refs(gltf)):
+                holder[key] = renumber[value]
         views = gltf.get("bufferViews", [])
-        used = {value for _, _, value in _view_refs(gltf)} | {
-            i for i, v in enumerate(views) if MESHOPT in v.get("extensions", {})
-        }
+        used = {value for _, _, value in _view_refs(gltf)}
         dead = set(range(len(views))) - used
         mapping = index_compaction(len(views), dead)
         for holder, key, value in list(_view_refs(gltf)):
@@ -153,16 +181,16 @@ class _Layout:
         kept = [(i, v) for i, v in enumerate(views) if i not in dead]
         parts: list[bytes] = []
         end = 0
-        starts = []
-        for data in self.blocks:
+        alive = {id(view) for _, view in kept}
+        placed = {id(view) for _, view, _ in self.blocks}
+        for holder, view, data in self.blocks:
+            if id(view) not in alive:
+                continue
             pad = -end % 4
             parts.append(b"\0" * pad)
-            starts.append(end + pad)
+            holder["byteOffset"] = end + pad
             parts.append(data)
             end += pad + len(data)
-        placed = {id(holder) for holder, _ in self.block_views}
-        for holder, block in self.block_views:
-            holder["byteOffset"] = starts[block]
         for _, view in kept:
             if MESHOPT in view.get("extensions", {}) or id(view) in placed:
                 continue
@@ -204,7 +232,9 @@ def _mesh_roles(gltf: dict[str, Any]) -> dict[int, str]:
 
     def put(index: Any, role: str) -> None:
         if isinstance(index, int):
-            if roles.setdefault(index, role) != role:
+            if {roles.setdefault(index, role), role} == {"triangles", "indices"}:
+                roles[index] = "indices"  # one index buffer drawn as triangles and as something else
+            elif roles[index] != role:
                 conflict.add(index)
 
     for mesh in gltf.get("meshes", []):
@@ -272,7 +302,7 @@ def _encode_meshopt(layout: _Layout, settings: Compression) -> None:
         if filter_name != "NONE":
             ext["filter"] = filter_name
         view["extensions"] = {MESHOPT: ext}
-        layout.add_block(data, ext)
+        layout.add_block(data, ext, view)
         gltf["bufferViews"].append(view)
         accessor["bufferView"] = len(gltf["bufferViews"]) - 1
         accessor.pop("byteOffset", None)
@@ -360,11 +390,6 @@ def _encode_draco(layout: _Layout, settings: Compression) -> None:
         raise ToonprepError("--compress draco needs DracoPy (pip install DracoPy)") from None
     gltf = layout.gltf
     roles = _mesh_roles(gltf)
-    users: dict[int, int] = {}
-    for mesh in gltf["meshes"]:
-        for prim in mesh["primitives"]:
-            for index in prim.get("attributes", {}).values():
-                users[index] = users.get(index, 0) + 1
     for m, mesh in enumerate(gltf["meshes"]):
         for p, prim in enumerate(mesh["primitives"]):
             if prim.get("mode", 4) != 4:
@@ -377,16 +402,69 @@ def _encode_draco(layout: _Layout, settings: Compression) -> None:
                 if index not in roles:
                     raise ToonprepError(f"{where}: Draco cannot carry {name} (sparse, shared with a skin or animation, "
                                         f"or without data); use --compress meshopt")
-                if users[index] > 1:
-                    raise ToonprepError(f"{where}: {name} is shared with another primitive, and Draco compresses each "
-                                        f"primitive alone; use --compress meshopt")
                 if gltf["accessors"][index]["componentType"] in (5120, 5122):
                     raise ToonprepError(f"{where}: Draco (DracoPy) cannot carry the signed-integer attribute {name}; "
                                         f"use --compress meshopt")
             if "indices" in prim and prim["indices"] not in roles:
                 raise ToonprepError(f"{where}: Draco cannot carry its sparse or shared index buffer")
+            _own_accessors(gltf, prim, layout.replaced)
+            _drop_unused_vertices(layout, prim)
             _draco_primitive(DracoPy, layout, prim, where, settings)
     layout.used.add(DRACO)
+
+
+def _own_accessors(gltf: dict[str, Any], prim: dict[str, Any], replaced: set[int]) -> None:
+    """A Draco primitive decodes its own copy of its data: its attribute and index accessors become copies, the
+    originals are marked ``replaced`` (kept while another primitive, Draco'd or not, still names them)."""
+    accessors = gltf["accessors"]
+    slots = [(prim["attributes"], name) for name in prim["attributes"]]
+    slots += [(prim, "indices")] if "indices" in prim else []
+    for holder, key in slots:
+        replaced.add(holder[key])
+        accessors.append(copy.deepcopy(accessors[holder[key]]))
+        holder[key] = len(accessors) - 1
+
+
+def _drop_unused_vertices(layout: _Layout, prim: dict[str, Any]) -> None:
+    """Give a primitive that uses only some of its vertices (one vertex buffer shared by several primitives) new
+    accessors with just those, in their order: attributes, morph targets, indices and toonprep's index buffers in
+    extras, all renumbered. Draco keeps every vertex it is given, so each primitive would carry the whole buffer."""
+    from .document import Document
+
+    gltf = layout.gltf
+    accessors = gltf["accessors"]
+    attributes = prim["attributes"]
+    count = accessors[attributes["POSITION"]]["count"]
+    faces = layout.raw(prim["indices"]).astype(np.int64) if "indices" in prim else np.arange(count)
+    used = np.unique(faces)
+    if len(used) == count:
+        return
+    renumber = np.zeros(count, np.int64)
+    renumber[used] = np.arange(len(used))
+    layout.replaced |= {*attributes.values(), *(i for t in prim.get("targets", []) for i in t.values())}
+    layout.replaced |= {prim["indices"]} if "indices" in prim else set()
+    for name, index in list(attributes.items()):
+        attributes[name] = layout.add_accessor(layout.raw(index)[used], accessors[index], vertex=True)
+    reader = Document(gltf, [layout.binary], Path("."))
+    reader._owned = {}
+    for target in prim.get("targets", []):
+        for name, index in list(target.items()):
+            values = reader.read_accessor(index)[used].astype(np.float32)
+            template = {"componentType": _FLOAT, "type": accessors[index]["type"], "min": 0}
+            target[name] = layout.add_accessor(values, template, vertex=True)
+    if "indices" in prim:
+        index = prim["indices"]
+        prim["indices"] = layout.add_accessor(renumber[faces].astype(acc.layout_of(accessors[index]).dtype),
+                                              accessors[index], vertex=False)
+    extras = prim.get("extras")
+    if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
+        for entry in extras["toonprep"].values():
+            if isinstance(entry, dict) and isinstance(entry.get("accessor"), int):
+                index = entry["accessor"]
+                layout.replaced.add(index)
+                values = layout.raw(index)
+                entry["accessor"] = layout.add_accessor(renumber[values].astype(values.dtype), accessors[index],
+                                                        vertex=False)
 
 
 def _draco_primitive(DracoPy: Any, layout: _Layout, prim: dict[str, Any], where: str, settings: Compression) -> None:
