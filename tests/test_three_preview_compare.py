@@ -32,22 +32,29 @@ def differing(a: np.ndarray, b: np.ndarray, step: int = 24) -> float:
     return float(np.mean(np.abs(a.astype(int) - b.astype(int)).max(axis=-1) > step))
 
 
-@pytest.mark.parametrize("name, time", [("Duck.glb", None), ("RiggedFigure.glb", 0.6), ("CesiumMan.glb", 1.0)])
-def test_three_module_matches_the_previewer(renderer, tmp_path, name, time):
+@pytest.mark.parametrize("name, time, ramp", [
+    ("Duck.glb", None, None), ("RiggedFigure.glb", 0.6, None), ("CesiumMan.glb", 1.0, None),
+    ("Duck.glb", None, "tf2-lightwarp"), ("RiggedFigure.glb", None, "cel-anime")])
+def test_three_module_matches_the_previewer(renderer, tmp_path, name, time, ramp):
     """Bind pose for the Duck; the skinned models at a frame of their first animation (skinning on the CPU in
-    the previewer, on the GPU through three's chunks in the module)."""
+    the previewer, on the GPU through three's chunks in the module); a ramp embedded with embed-ramp in the first
+    material (the plugin loads it; tf2-lightwarp is read half-Lambert with scale 2), compared with bands instead."""
     browser.require()
     source = MODELS / name
     if not source.is_file():
         pytest.skip(f"real model corpus not found at {MODELS}")
     doc = load(source)
     step_module("bake-outline-normals").apply(doc, options_from_dict("bake-outline-normals", {}))
+    if ramp:
+        material = doc.json["materials"][0].get("name") or "0"
+        step_module("embed-ramp").apply(doc, options_from_dict("embed-ramp", {"material": material,
+                                                                               "ramp": {"preset": ramp}}))
     baked = tmp_path / "files" / "model.glb"
     baked.parent.mkdir()
     doc.save(baked)
 
     pose = Pose(0, time) if time is not None else None
-    scene = renderer.upload(draw_items(load(baked), pose=pose).items)
+    scene = renderer.upload(draw_items(load(baked), embedded_ramps=bool(ramp), pose=pose).items)
     try:
         camera = orbit_camera(scene.center, scene.radius, 30.0, 20.0, None, SIZE[0] / SIZE[1], 35.0)
         options = RenderOptions(size=SIZE, samples=0, bands=3, ambient=0.12, specular=True, rim=True,
@@ -61,7 +68,8 @@ def test_three_module_matches_the_previewer(renderer, tmp_path, name, time):
     pages = ROOT / "tests" / "three_pages"
     mounts = {"/three/": browser.THREE_DIR, "/toonprep/": ROOT / "shaders" / "engines" / "three",
               "/m/": baked.parent}
-    variants = {"same": SETTINGS, "bands5": {**SETTINGS, "bands": 5}}
+    other = {**SETTINGS, "embeddedRamps": False} if ramp else {**SETTINGS, "bands": 5}
+    variants = {"same": {**SETTINGS, "embeddedRamps": bool(ramp)}, "bands5": other}
     actions = [{"wait": "window.ready === true"}]
     for label, toon in variants.items():
         options = {"look": "toon", "toon": toon, "width": 3, "units": "pixels", "view": view}
