@@ -190,7 +190,8 @@ def test_overwritten_vertex_colours_come_back_byte_for_byte(tmp_path):
     apply(again, Options(preset="liltoon", overwrite=True))  # the same bake twice: the same file
     assert saved(again, tmp_path / "twice.glb") == (tmp_path / "baked.glb").read_bytes()
     # A later bake to another target gives the colours back: the same accessor JSON and bytes, at the same place.
-    apply(baked, Options(preset="threejs"))
+    report = apply(baked, Options(preset="threejs"))
+    assert "COLOR_0 put back as it was before the previous bake replaced it" in report["primitives"][0]["notes"]
     moved = load(Path(baked.save(tmp_path / "moved.glb")))
     prim = moved.primitives()[0]
     assert accessor_and_bytes(moved, prim.attributes["COLOR_0"]) == colour

@@ -706,7 +706,9 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
     entries.update(_keep_original(prim, view, targets, plan.channel))  # the channel this bake replaces
     owned = prim.toonprep_extras()
     place = list(owned).index(RECORD) if RECORD in owned else len(owned)
-    _unbake(prim, prune=False)
+    for name in _unbake(prim, prune=False):
+        if name != plan.channel:
+            job.notes.append(f"{name} put back as it was before the previous bake replaced it")
     written = [plan.channel]
     normal_deltas = 0
     if job.computed_normals:
