@@ -551,8 +551,10 @@ def test_corpus_models_paint_validate_and_keep_everything_else(tmp_path):
     for source, out in outputs.items():
         assert validator.new_issues(reports[source], reports[out]) == [], source.name
         before, after = load(source), load(out)
-        for key in ("nodes", "skins", "animations", "materials", "textures", "images", "samplers", "scenes"):
+        for key in ("nodes", "skins", "animations", "materials", "textures", "samplers", "scenes"):
             assert before.json.get(key) == after.json.get(key), (source.name, key)
+        images = range(len(before.json.get("images", [])))  # a .glb output embeds a .gltf's images: same bytes
+        assert [before.image_bytes(i) for i in images] == [after.image_bytes(i) for i in images], source.name
         for old, new in zip(before.primitives(False), after.primitives(False), strict=True):
             for name in old.attributes:
                 if name not in ("NORMAL", "COLOR_0"):

@@ -338,3 +338,22 @@ def test_a_failed_rename_puts_back_what_the_earlier_ones_replaced(models_dir, tm
         doc.save(out)
     monkeypatch.undo()
     assert _snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_in_place_with_a_file_size_limit_leaves_the_input(suffix, models_dir, tmp_path, capsys):
+    """--in-place that cannot be written (unprivileged fault: RLIMIT_FSIZE): every input file stays, bit for bit."""
+    folder = tmp_path / "asset"
+    folder.mkdir()
+    for name in ("MorphPrimitivesTest.gltf", "MorphPrimitivesTest.bin", "uv_texture.jpg"):
+        shutil.copyfile(models_dir / "MorphPrimitivesTest" / name, folder / name)
+    asset = folder / "MorphPrimitivesTest.gltf"
+    if suffix == ".glb":
+        assert main(["bake-outline-normals", str(asset), "-o", str(folder / "m.glb"), "-q"]) == 0
+        asset = folder / "m.glb"
+    assert main(["build-adjacency", str(asset), "--in-place", "-q"]) == 0  # toonprep's data already in the file
+    before = _snapshot(folder)
+    with file_size_limit(64):  # every file the command writes is larger
+        status, out, err = _toonprep(["bake-outline-normals", str(asset), "--in-place"], capsys)
+    _assert_refused(status, out, err, folder, os.strerror(errno.EFBIG), "bake-outline-normals")
+    assert _snapshot(folder) == before

@@ -537,13 +537,12 @@ class Document:
         """
         gltf = copy.deepcopy(self.json)
         buffers = list(self.buffers)
-        views = gltf.get("bufferViews", [])
         buffer_json = gltf.get("buffers", [])
-        if binary_container and (len(buffer_json) > 1 or (buffer_json and "uri" in buffer_json[0])):
-            buffers, buffer_json = _merge_buffers(buffers, buffer_json, views)
-            gltf["buffers"] = buffer_json
+        shift = 0  # owned views move up by the image views a GLB inserts before them
         if binary_container:
-            self._embed_images(gltf, buffers)
+            if len(buffer_json) > 1 or (buffer_json and "uri" in buffer_json[0]):
+                buffers, gltf["buffers"] = _merge_buffers(buffers, buffer_json, gltf.get("bufferViews", []))
+            shift = self._embed_images(gltf, buffers)
             buffer_json = gltf.get("buffers", [])
         if not self._owned:
             return gltf, buffers, None
@@ -557,11 +556,13 @@ class Document:
             buffer_json.append({"byteLength": 0, "name": OWNED})
             buffers.append(b"")
         gltf["buffers"] = buffer_json
-        buffers[host], buffer_json[host]["byteLength"] = self._append_owned(buffers[host], host, views)
+        views = gltf["bufferViews"]
+        buffers[host], buffer_json[host]["byteLength"] = self._append_owned(buffers[host], host, views, shift)
         return gltf, buffers, host
 
-    def _append_owned(self, data: bytes, host: int, views: list[dict[str, Any]]) -> tuple[bytes, int]:
-        """``data`` followed by every owned view (4-byte aligned), ``views`` placed in buffer ``host``."""
+    def _append_owned(self, data: bytes, host: int, views: list[dict[str, Any]], shift: int) -> tuple[bytes, int]:
+        """``data`` followed by every owned view (4-byte aligned); owned view i is ``views[i + shift]``, placed in
+        buffer ``host``."""
         chunks = [data]
         end = len(data)
         for index in sorted(self._owned):
@@ -569,13 +570,15 @@ class Document:
             pad = -end % 4
             chunks.append(b"\0" * pad)
             end += pad
-            views[index] = _placed_view(views[index], host, end, len(owned))
+            views[index + shift] = _placed_view(views[index + shift], host, end, len(owned))
             chunks.append(owned)
             end += len(owned)
         return b"".join(chunks), end
 
-    def _embed_images(self, gltf: dict[str, Any], buffers: list[bytes]) -> None:
-        """For a GLB: images with a URI become buffer views at the end of buffer 0 (before owned data)."""
+    def _embed_images(self, gltf: dict[str, Any], buffers: list[bytes]) -> int:
+        """For a GLB: images with a URI become buffer views, their bytes at the end of buffer 0 (before owned data),
+        their views inserted just before the first owned view, so that a step run again on the GLB gives the same
+        file; returns how many views were inserted (owned view indices move up by that)."""
         images = gltf.get("images", [])
         todo = [
             i
@@ -583,34 +586,42 @@ class Document:
             if isinstance(image.get("uri"), str) and not (image["uri"].startswith("data:") and self.from_glb)
         ]
         if not todo:
-            return
+            return 0
         buffer_json = gltf.setdefault("buffers", [])
         if not buffer_json:
             buffer_json.append({"byteLength": 0})
             buffers.append(b"")
         views = gltf.setdefault("bufferViews", [])
-        chunks, end, placed = [buffers[0]], len(buffers[0]), {}
+        at = min(self._owned) if self._owned else len(views)
+        chunks, end, inserted, placed = [buffers[0]], len(buffers[0]), [], {}
+        for i in todo:
+            uri = images[i]["uri"]
+            if uri in placed:
+                continue
+            data, mime = self.image_bytes(i)
+            mime = image_mime(data) or images[i].get("mimeType") or mime
+            if mime is None:
+                raise ToonprepError(f"image {i} ({uri[:60]!r}) is of an unknown type: a GLB needs its mimeType")
+            pad = -end % 4
+            chunks += [b"\0" * pad, data]
+            end += pad
+            inserted.append(
+                {"buffer": 0, "byteOffset": end, "byteLength": len(data)}
+                if end
+                else {"buffer": 0, "byteLength": len(data)}
+            )
+            end += len(data)
+            placed[uri] = (at + len(inserted) - 1, mime)
+        for holder, key, value in list(_view_refs(gltf)):
+            if value >= at:
+                holder[key] = value + len(inserted)
+        views[at:at] = inserted
         for i in todo:
             image = images[i]
-            uri = image.pop("uri")
-            if uri not in placed:
-                data, mime = self.image_bytes(i)
-                pad = -end % 4
-                chunks.append(b"\0" * pad)
-                end += pad
-                view = {"buffer": 0, "byteLength": len(data)}
-                if end:
-                    view["byteOffset"] = end
-                views.append(view)
-                chunks.append(data)
-                end += len(data)
-                placed[uri] = (len(views) - 1, image_mime(data) or image.get("mimeType") or mime)
-            image["bufferView"], mime_type = placed[uri]
-            if mime_type is None:
-                raise ToonprepError(f"image {i} ({uri[:60]!r}) is of an unknown type: a GLB needs its mimeType")
-            image["mimeType"] = mime_type
+            image["bufferView"], image["mimeType"] = placed[image.pop("uri")]
         buffers[0] = b"".join(chunks)
         buffer_json[0]["byteLength"] = end
+        return len(inserted)
 
     def _external_files(
         self, gltf: dict[str, Any], buffers: list[bytes], owned_buffer: int | None, path: Path
