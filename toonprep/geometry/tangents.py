@@ -70,16 +70,21 @@ def basis_tangents(normals: np.ndarray) -> np.ndarray:
     """
     array = np.asarray(normals)
     require(array.ndim == 2 and array.shape[1] == 3, f"normals must have shape (n, 3), got {array.shape}")
-    nrm = _unit_rows(_vectors(array, array.shape[0], 3, "normals"))
-    nrm[~nrm.any(axis=1), 2] = 1.0
+    nrm = _vectors(array, array.shape[0], 3, "normals")
+    if np.shares_memory(nrm, array):
+        nrm = nrm.copy()  # normalised in place below
+    length = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
+    zero = ~(length > 0)
+    nrm /= np.where(zero, 1.0, length)[:, None]
+    nrm[zero] = (0.0, 0.0, 1.0)
     x, y, z = nrm[:, 0], nrm[:, 1], nrm[:, 2]
     s = np.copysign(1.0, z)
     a = -1.0 / (s + z)
-    b = x * y * a
+    sx = s * x
     out = np.empty((nrm.shape[0], 4), dtype=np.float32)
-    out[:, 0] = 1.0 + s * x * x * a
-    out[:, 1] = s * b
-    out[:, 2] = -s * x
+    out[:, 0] = 1.0 + sx * x * a
+    out[:, 1] = sx * y * a  # s * b
+    out[:, 2] = -sx
     out[:, 3] = 1.0
     return out
 
