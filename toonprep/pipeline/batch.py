@@ -13,12 +13,14 @@ finished. Temporary files that killed workers left beside outputs are removed at
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from ..errors import ToonprepError
-from .cache import Cache, Verdict, digest, pipeline_digest
+from .cache import Cache, Verdict, code_digest, digest, pipeline_digest
 from .executors import InlineExecutor
 from .tasks import AssetTask, run_task
 
@@ -26,21 +28,27 @@ from .tasks import AssetTask, run_task
 def verdicts(pipeline: Any, plan: list[tuple[Path, Path]], cache: Cache | None, force: bool = False) -> list[Verdict]:
     """What the cache says about each (source, target) of ``plan`` (``--dry-run`` prints these).
 
-    Without a cache every asset is new; with ``force`` a cached asset is "changed" because of --force.
+    Without a cache every asset is new; with ``force`` a cached asset is "changed" because of --force. The inputs
+    and outputs are read and hashed by a few threads (hashlib releases the GIL), as a warm rerun is mostly that.
     """
     if cache is None:
         return [Verdict("new", "no cache") for _ in plan]
     pipeline_hash = pipeline_digest(pipeline)
-    found = []
-    for source, target in plan:
+    code_digest()  # computed once, before the threads
+
+    def check(item: tuple[Path, Path]) -> Verdict:
         try:
-            verdict = cache.check(source, target, pipeline_hash)
+            verdict = cache.check(item[0], item[1], pipeline_hash)
         except ToonprepError as err:  # an unreadable input: it fails (alone) when the task loads it
-            verdict = Verdict("new", str(err))
+            return Verdict("new", str(err))
         if force and verdict.status == "cached":
-            verdict = Verdict("changed", "--force", verdict.key, verdict.entry)
-        found.append(verdict)
-    return found
+            return Verdict("changed", "--force", verdict.key, verdict.entry)
+        return verdict
+
+    if len(plan) < 8:
+        return [check(item) for item in plan]
+    with ThreadPoolExecutor(max_workers=min(4, (os.cpu_count() or 1) + 1)) as pool:
+        return list(pool.map(check, plan))
 
 
 def picture_path(folder: Path, verdict: Verdict, target: Path) -> Path:
