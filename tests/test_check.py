@@ -155,3 +155,21 @@ def test_bad_input_is_exit_2(models_dir, tmp_path, args):
     baked = _bake(models_dir, tmp_path, [THREEJS[0]])
     done = _check(*[a.format(baked=baked) for a in args])
     assert done.returncode == 2 and done.stderr.startswith("toonprep: error:") and done.stderr.count("\n") == 1
+
+
+def test_changed_tangent_frame_is_caught_against_the_bake(models_dir, tmp_path):
+    """Tangent-space values are compared as a shader decodes them: a regenerated TANGENT (here: turned 90° about
+    NORMAL) leaves COLOR_0 as it was but moves every outline normal that is not along NORMAL."""
+    baked = _bake(models_dir, tmp_path, [{"name": "bake-outline-normals", "preset": "liltoon"}])
+    doc = load(baked)
+    prim = doc.primitives()[0]
+    tangents = prim.attribute("TANGENT").astype(np.float64)
+    normals = prim.normals.astype(np.float64)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    turned = np.cross(normals, tangents[:, :3])
+    prim.set_attribute("TANGENT", np.concatenate([turned, tangents[:, 3:]], axis=1).astype(np.float32))
+    changed = tmp_path / "turned.glb"
+    doc.save(changed)
+    assert check_document(load(changed))["ok"]  # alone, nothing looks wrong
+    report = check_document(load(changed), load(baked))
+    assert not report["ok"] and report["compared"][0]["differing"] > 0

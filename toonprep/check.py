@@ -14,7 +14,8 @@ Health, every triangle primitive: zero or NaN NORMAL rows, degenerate triangles 
 ``against`` (the file toonprep wrote) compares the outline-normal channel by position, so it works after welding,
 re-indexing, merging and quantization by another tool: every baked vertex (world space) is matched to the checked
 file's vertices within ``1e-3`` of the scene's extent, and one of them must hold a direction within ``tolerance``
-degrees (object-space channels compared in world space, tangent-space ones as stored).
+degrees, in world space (tangent-space channels decoded through the file's own NORMAL and TANGENT, as a shader
+does, so a regenerated or quantized frame counts too).
 
 Each problem is one :class:`Finding`; the file passes when there are none.
 """
@@ -29,6 +30,7 @@ import numpy as np
 
 from .errors import ToonprepError
 from .geometry.encodings import octahedral_decode
+from .geometry.tangents import from_tangent_space
 from .gltf import Document, Primitive, mesh_instances
 
 NORMAL_STEPS = ("edit-normals", "transfer-normals", "paint")
@@ -212,8 +214,11 @@ def _world_channel(doc: Document, plan: Any) -> tuple[np.ndarray, np.ndarray, li
         world = by_mesh.get(prim.mesh_index, np.eye(4))
         p = prim.positions.astype(np.float64) @ world[:3, :3].T + world[:3, 3]
         d = decode_directions(prim.attribute(name), plan)
-        if plan.space == "object":
-            d = d @ np.linalg.inv(world[:3, :3])  # the normal matrix, on row vectors
+        if plan.space == "tangent":  # as a shader decodes it, so a changed NORMAL/TANGENT frame shows too
+            if prim.normals is None or "TANGENT" not in prim.attributes:
+                continue  # the per-primitive check says the frame is gone
+            d = from_tangent_space(d, prim.normals, prim.attribute("TANGENT")).astype(np.float64)
+        d = d @ np.linalg.inv(world[:3, :3])  # the normal matrix, on row vectors
         length = np.linalg.norm(d, axis=1, keepdims=True)
         points.append(p)
         directions.append(d / np.where(length > 0, length, 1.0))
