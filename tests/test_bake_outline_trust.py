@@ -214,6 +214,24 @@ def test_overwritten_tangents_with_morph_deltas_come_back_and_remove_undoes_ever
     assert saved(baked, tmp_path / "removed.glb") == plain_copy(source, tmp_path)
 
 
+def test_a_rebake_that_needs_the_replaced_tangents_as_its_frame_gets_them_back(tmp_path):
+    source = model("AnimatedMorphCube.glb")
+    original = load(source)
+    before = original.primitives()[0]
+    doc = load(source)
+    apply(doc, Options(preset="tangent", overwrite=True))
+    baked = load(Path(doc.save(tmp_path / "tangent.glb")))
+    report = apply(baked, Options(preset="liltoon"))  # tangent space: the file's own TANGENT is the frame again
+    assert report["primitives"][0]["tangent_frame"] == "TANGENT"
+    prim = load(Path(baked.save(tmp_path / "liltoon.glb"))).primitives()[0]
+    assert accessor_and_bytes(prim.doc, prim.attributes["TANGENT"]) == accessor_and_bytes(
+        original, before.attributes["TANGENT"])
+    for t, target in enumerate(before.json["targets"]):
+        assert accessor_and_bytes(prim.doc, prim.json["targets"][t]["TANGENT"]) == accessor_and_bytes(
+            original, target["TANGENT"])
+    assert prim.json["extras"]["toonprep"]["outline_normals"]["channels"] == ["COLOR_0"]
+
+
 def test_remove_undoes_generated_normals_tangents_and_added_sets(tmp_path):
     for name, options in (("SimpleMorph/SimpleMorph.gltf", Options(preset="unity-uv")),
                           ("Box.glb", Options(preset="liltoon")),
