@@ -140,7 +140,7 @@ def test_progress_bar_shows_on_a_terminal(tmp_path):
     status = pty.spawn(command, read)
     text = b"".join(chunks).decode("utf-8", "replace")
     assert os.waitstatus_to_exitcode(status) == 0
-    assert "files" in text and "\x1b[" in text  # the bar's description and terminal control codes
+    assert "assets" in text and "\u2501" in text and "\x1b[" in text  # description, bar, terminal control codes
     assert (tmp_path / "out" / "a.glb").is_file()
 
 
