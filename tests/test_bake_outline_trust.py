@@ -336,9 +336,22 @@ def test_an_earlier_baked_width_is_kept_and_real_colour_alpha_is_not_a_width(tmp
     np.testing.assert_array_equal(real.primitives()[0].attribute("COLOR_0")[:, 3], 1.0)
 
 
+def test_a_width_painted_into_real_colours_is_kept_but_the_colours_still_need_overwrite(tmp_path):
+    path, painted = painted_width(tmp_path, model("BoxVertexColors.glb"))
+    assert load(path).primitives()[0].json["extras"]["toonprep"]["paint_masks"] == {
+        "COLOR_0": {"components": "a", "created": False}}
+    with pytest.raises(ToonprepError, match="COLOR_0 already holds vertex colours"):
+        apply(load(path), Options(preset="liltoon"))
+    doc = load(path)
+    apply(doc, Options(preset="liltoon", overwrite=True))
+    width = np.floor(painted[:, 3].astype(np.float64) * 255 + 0.5) / 255
+    assert (painted[:, 3] < 1).any()
+    np.testing.assert_allclose(doc.primitives()[0].attribute("COLOR_0")[:, 3], width, atol=1e-7)
+
+
 def test_paint_in_rgb_of_a_created_colour_set_is_data(tmp_path):
     path, _ = painted_width(tmp_path, model("Duck.glb"), channel="color.r")
-    with pytest.raises(ToonprepError, match="COLOR_0 already holds vertex colours"):
+    with pytest.raises(ToonprepError, match=r"COLOR_0 already holds masks toonprep paint painted \(r\)"):
         apply(load(path), Options(preset="liltoon"))
 
 

@@ -441,8 +441,11 @@ def _occupant(prim: Primitive, view: dict[str, int], channel: str) -> str | None
         if values.size and bool(np.all(values.astype(np.float64) == 1.0)):
             return None
         mask = _painted(prim, channel)
-        if mask is not None and mask.get("created") is True and set(str(mask.get("components", ""))) <= {"a"}:
-            return None
+        if mask is not None and mask.get("created") is True:
+            painted = str(mask.get("components", ""))
+            if set(painted) <= {"a"}:
+                return None
+            return f"masks toonprep paint painted ({', '.join(painted)})"
     return _what(prim, channel)
 
 
