@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -331,3 +332,23 @@ def test_glb_from_gltf_embeds_buffers_and_images(name, models_dir, tmp_path):
     again = load(out_glb)  # a .glb saved again as .glb: the same bytes (the embedded images are plain views now)
     again.save(tmp_path / "again.glb")
     assert (tmp_path / "again.glb").read_bytes() == out_glb.read_bytes()
+
+
+def test_in_place_never_writes_over_a_file_it_keeps(models_dir, tmp_path, monkeypatch):
+    """An asset whose own buffer happens to be called <stem>.toonprep.bin: toonprep's data gets another name."""
+    monkeypatch.chdir(tmp_path)
+    folder = Path("asset")  # relative paths, as on a command line
+    _writable_copy(models_dir / "10_custom_normals", folder)
+    gltf = json.loads((folder / "10_custom_normals.gltf").read_text())
+    gltf["buffers"][0]["uri"] = "10_custom_normals.toonprep.bin"
+    (folder / "10_custom_normals.bin").rename(folder / "10_custom_normals.toonprep.bin")
+    (folder / "10_custom_normals.gltf").write_text(json.dumps(gltf))
+    original = (folder / "10_custom_normals.toonprep.bin").read_bytes()
+    doc = _with_marker(load(folder / "10_custom_normals.gltf"), 3.0)
+    doc.save(folder / "10_custom_normals.gltf")
+    assert (folder / "10_custom_normals.toonprep.bin").read_bytes() == original
+    assert set(_external_uris(folder / "10_custom_normals.gltf")) == {
+        "10_custom_normals.toonprep.bin",
+        "10_custom_normals.toonprep_2.bin",
+    }
+    assert all(np.all(p.attribute("_MARK") == 3.0) for p in load(folder / "10_custom_normals.gltf").primitives())

@@ -662,7 +662,7 @@ class Document:
                 plan.append((copied[uri], f"{stem}_img{i}{_image_suffix(uri, data)}", data))
         files: dict[Path, bytes] = {}
         for users, wanted, data in plan:
-            name = _free_name(wanted, folder, kept | set(files))
+            name = _free_name(wanted, folder, kept | {target.resolve() for target in files})
             for user in users:
                 user["uri"] = urllib.parse.quote(name)
             files[folder / name] = data
@@ -722,10 +722,11 @@ def _holds(path: Path, data: bytes) -> bool:
 
 
 def _free_name(wanted: str, folder: Path, taken: set[Path]) -> str:
-    """``wanted``, or ``<name>_2<suffix>``, ... when this output already uses that file for something else."""
+    """``wanted``, or ``<name>_2<suffix>``, ... when this output already uses that file (``taken``, resolved) for
+    something else."""
     base, dot, ext = wanted.rpartition(".")
     name, n = wanted, 1
-    while (folder / name) in taken:
+    while (folder / name).resolve() in taken:
         n += 1
         name = f"{base}_{n}{dot}{ext}"
     return name
