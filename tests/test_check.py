@@ -173,3 +173,17 @@ def test_changed_tangent_frame_is_caught_against_the_bake(models_dir, tmp_path):
     assert check_document(load(changed))["ok"]  # alone, nothing looks wrong
     report = check_document(load(changed), load(baked))
     assert not report["ok"] and report["compared"][0]["differing"] > 0
+
+
+def test_edges_and_ramp_checked(models_dir, tmp_path):
+    path = _bake(models_dir, tmp_path, [{"name": "extract-edges"},
+                                        {"name": "embed-ramp", "material": "Default-effect"}])
+    report = check_document(load(path))
+    assert report["ok"] and report["checked"] == ["extract-edges", "embed-ramp"], report["findings"]
+    doc = load(path)
+    del doc.json["materials"][0]["extras"]
+    doc.json["meshes"] = [m for m in doc.json["meshes"] if not m.get("name", "").endswith("_toonprep_edges")]
+    doc.json["nodes"] = [n for n in doc.json["nodes"] if "_toonprep_edges" not in n.get("name", "")]
+    lines = [f["line"] for f in check_document(doc)["findings"]]
+    assert lines == ["file: the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone",
+                     "material 'Default-effect': the ramp texture (embed-ramp, extras.toonprep.ramp) is gone"]

@@ -34,6 +34,10 @@ ROWS = {
     "`TEXCOORD_3`, tangent space (`--preset unity-uv --fill-sets`)": {"preset": "unity-uv", "fill_sets": True},
 }
 ADJACENCY_ROW = "adjacency buffer (`build-adjacency`, in extras)"
+EDGES_ROW = "feature-edge lines (`extract-edges`, `*_toonprep_edges` meshes)"
+RAMP_ROW = "ramp texture (`embed-ramp`, in material extras)"
+#: which findings a row is about: the words that mark them
+TOPICS = {ADJACENCY_ROW: "adjacency", EDGES_ROW: "feature-edge", RAMP_ROW: "ramp texture"}
 #: column label -> (tool, arguments with {i} and {o}) or ("toonprep", compression method)
 COLUMNS = {
     "gltf-transform copy": ("gltf-transform", ["copy", "{i}", "{o}"]),
@@ -49,17 +53,17 @@ COLUMNS = {
 }
 
 
-def _verdict(findings: list[dict], adjacency: bool) -> str:
-    """The table cell for one check report: ``kept`` or what happened, in a word or two."""
+def _verdict(findings: list[dict], row: str) -> str:
+    """The table cell of ``row`` for one check report: ``kept`` or what happened, in a word or two."""
     codes = set()
     for f in findings:
         line = f["message"]
-        about_adjacency = "adjacency" in line
-        if about_adjacency != adjacency or f["kind"] != "loss" or "no toonprep steps" in line:
+        topic = next((r for r, word in TOPICS.items() if word in line), None)
+        if topic != (row if row in TOPICS else None) or f["kind"] != "loss" or "no toonprep steps" in line:
             continue
         if "TANGENT is gone" in line:
             codes.add("frame dropped")
-        elif "is gone" in line:
+        elif "gone" in line:
             codes.add("dropped")
         elif "no longer matches" in line:
             codes.add("stale")
@@ -70,25 +74,30 @@ def _verdict(findings: list[dict], adjacency: bool) -> str:
     return "; ".join(sorted(codes)) or "kept"
 
 
+def _through(tool: str, args, baked: Path, out: Path) -> None:
+    if tool == "toonprep":
+        load(baked).save(out, compress=Compression(args))
+    else:
+        downstream.run(tool, *[a.format(i=baked, o=out) for a in args])
+
+
 def measure(models_dir: Path, work: Path) -> dict[str, dict[str, str]]:
     """row -> column -> verdict."""
-    table: dict[str, dict[str, str]] = {row: {} for row in [*ROWS, ADJACENCY_ROW]}
-    for r, (row, options) in enumerate(ROWS.items()):
+    table: dict[str, dict[str, str]] = {row: {} for row in [*ROWS, *TOPICS]}
+    files = [(row, [{"name": "bake-outline-normals", **options}, {"name": "build-adjacency"}])
+             for row, options in ROWS.items()]
+    files.append((EDGES_ROW, [{"name": "extract-edges"}, {"name": "embed-ramp", "material": "Default-effect"}]))
+    for r, (row, steps) in enumerate(files):
         doc = load(models_dir / MODEL)
-        apply_steps(doc, pipeline_from_dict({"step": [{"name": "bake-outline-normals", **options},
-                                                      {"name": "build-adjacency"}]}))
+        apply_steps(doc, pipeline_from_dict({"step": steps}))
         baked = work / f"row{r}.glb"
         doc.save(baked)
         for c, (column, (tool, args)) in enumerate(COLUMNS.items()):
             out = work / f"row{r}_col{c}.glb"
-            if tool == "toonprep":
-                load(baked).save(out, compress=Compression(args))
-            else:
-                downstream.run(tool, *[a.format(i=baked, o=out) for a in args])
-            report = check_document(load(out), load(baked))
-            table[row][column] = _verdict(report["findings"], adjacency=False)
-            if r == 0:
-                table[ADJACENCY_ROW][column] = _verdict(report["findings"], adjacency=True)
+            _through(tool, args, baked, out)
+            findings = check_document(load(out), load(baked))["findings"]
+            for judged in [row] + ([ADJACENCY_ROW] if r == 0 else []) + ([RAMP_ROW] if row == EDGES_ROW else []):
+                table[judged][column] = _verdict(findings, judged)
     return table
 
 

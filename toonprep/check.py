@@ -8,6 +8,8 @@ For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped tha
 * ``build-adjacency``: every primitive's ``extras.toonprep.adjacency`` accessor exists, holds 6 indices per triangle
   and its corner slots are the index buffer's triangles (a re-indexing tool breaks that).
 * ``edit-normals``, ``transfer-normals``, ``paint``: NORMAL is still there.
+* ``extract-edges``: its LINES meshes (``<mesh>_toonprep_edges``) are still there.
+* ``embed-ramp``: the material still names its ramp texture (``extras.toonprep.ramp.texture``), and it has an image.
 
 Health, every triangle primitive: zero or NaN NORMAL rows, degenerate triangles (a repeated index or zero area).
 
@@ -75,6 +77,10 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
         elif name == "build-adjacency":
             for prim in prims:
                 _check_adjacency(doc, prim, findings)
+        elif name == "extract-edges":
+            _check_edges(doc, findings)
+        elif name == "embed-ramp":
+            _check_ramp(doc, step, findings)
         elif name in NORMAL_STEPS:
             for prim in prims:
                 if "NORMAL" not in prim.attributes:
@@ -175,6 +181,33 @@ def _check_adjacency(doc: Document, prim: Primitive, findings: list[Finding]) ->
     ):
         findings.append(Finding("loss", prim.label, f"the adjacency buffer (accessor {record['accessor']}) no longer "
                                 f"matches the index buffer (re-indexed after build-adjacency): rerun it"))
+
+
+# ------------------------------------------------------------------------------------------------ edges, ramp
+def _check_edges(doc: Document, findings: list[Finding]) -> None:
+    """extract-edges' meshes (``<mesh>_toonprep_edges``, or marked ``extras.toonprep.edges``) of LINES are there."""
+    for mesh in doc.json.get("meshes", []):
+        extras = mesh.get("extras")
+        marked = isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict) and "edges" in extras["toonprep"]
+        if (marked or str(mesh.get("name", "")).endswith("_toonprep_edges")) and any(
+            p.get("mode", 4) == 1 for p in mesh.get("primitives", [])
+        ):
+            return
+    findings.append(Finding("loss", "file", "the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone"))
+
+
+def _check_ramp(doc: Document, step: dict[str, Any], findings: list[Finding]) -> None:
+    """The material embed-ramp named still points (``extras.toonprep.ramp.texture``) at a texture with an image."""
+    name = str((step.get("options") or {}).get("material", ""))
+    materials = doc.json.get("materials", [])
+    found = [m for i, m in enumerate(materials) if m.get("name") == name or (name.isdigit() and i == int(name))]
+    where = f"material {name!r}"
+    extras = found[0].get("extras") if found else None
+    record = extras.get("toonprep", {}).get("ramp") if isinstance(extras, dict) else None
+    textures = doc.json.get("textures", [])
+    texture = record.get("texture") if isinstance(record, dict) else None
+    if not isinstance(texture, int) or not 0 <= texture < len(textures) or "source" not in textures[texture]:
+        findings.append(Finding("loss", where, "the ramp texture (embed-ramp, extras.toonprep.ramp) is gone"))
 
 
 # ------------------------------------------------------------------------------------------------ health
