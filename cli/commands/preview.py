@@ -44,7 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     view.add_argument("--fov", type=float, default=35.0, metavar="DEG", help="vertical field of view (default 35)")
     view.add_argument("--background", default="#ffffff", metavar="COLOUR",
                       help="#rgb, #rrggbb, #rrggbbaa, r,g,b[,a] (sRGB floats 0..1) or transparent (default #ffffff)")
-    view.add_argument("--samples", type=int, default=4, metavar="N", help="MSAA samples, 0 = none (default 4)")
+    view.add_argument("--samples", default="auto", metavar="N|auto",
+                      help="MSAA samples, 0 = none; auto (default): 4, or 0 when the model has more than one "
+                           "triangle per two pixels of the image (llvmpipe's MSAA costs per triangle drawn)")
     view.add_argument("--pose", metavar="ANIM:T",
                       help="sample animation ANIM (index or name) at T seconds instead of the bind pose")
 
@@ -160,7 +162,9 @@ def render_options(args: argparse.Namespace) -> RenderOptions:
     require(args.outline_width > 0 and (world_width is None or world_width > 0), "outline widths must be positive")
     require(args.bands >= 0, f"--bands must be >= 0, got {args.bands}")
     require(0.0 <= args.ambient <= 1.0, f"--ambient must be in 0..1, got {args.ambient}")
-    require(args.samples >= 0, f"--samples must be >= 0, got {args.samples}")
+    samples = None if args.samples == "auto" else _int_or_none(args.samples)
+    require(args.samples == "auto" or (samples is not None and samples >= 0),
+            f"--samples must be auto or a whole number >= 0, got {args.samples!r}")
     require(args.normals_length is None or args.normals_length > 0, "--normals-length must be positive")
     return RenderOptions(
         size=parse_size(args.size),
@@ -180,10 +184,17 @@ def render_options(args: argparse.Namespace) -> RenderOptions:
         edge_operator=args.edge_operator,
         edge_depth_threshold=depth_threshold,
         edge_normal_threshold=normal_threshold,
-        samples=args.samples,
+        samples=samples,
         normals=args.normals or "none",
         normals_length=args.normals_length,
     )
+
+
+def _int_or_none(text: str) -> int | None:
+    try:
+        return int(text)
+    except ValueError:
+        return None
 
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:

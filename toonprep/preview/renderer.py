@@ -151,7 +151,8 @@ class RenderOptions:
     outline_distance_scaling    (d_ref, k_min, k_max): hull width times clamp(distance / d_ref, k_min, k_max)
     silhouette_width    width of geometry-shader silhouettes, pixels
     edge_operator, edge_depth_threshold, edge_normal_threshold   screen-space edges (shaders/edges_post.frag)
-    samples         MSAA samples (0 = no antialiasing: exact colours, for tests)
+    samples         MSAA samples (0 = no antialiasing: exact colours, for tests); None: chosen from the scene's
+                    triangle count and the image size (:func:`auto_samples`)
     normals         "none", "normal" (lighting normals) or "outline" (decoded outline normals) drawn as lines
     normals_length  line length in world units (None: 5% of the scene's bounding radius)
     """
@@ -179,7 +180,7 @@ class RenderOptions:
     edge_operator: str = "sobel"
     edge_depth_threshold: float = 0.05
     edge_normal_threshold: float = 0.5
-    samples: int = 4
+    samples: int | None = 4
     normals: str = "none"
     normals_length: float | None = None
     normals_color: tuple[float, float, float, float] = (0.1, 0.55, 1.0, 1.0)
@@ -212,6 +213,7 @@ class GpuScene:
     items: list[_GpuItem]
     center: np.ndarray
     radius: float
+    triangles: int = 0  # surface triangles drawn (what auto_samples weighs)
     _resources: list = field(default_factory=list)
     _ctx: Any = None
 
@@ -388,6 +390,7 @@ class Renderer:
                 continue
             gpu_item = self._upload_item(scene, index, item, model, determinant, triangles, textures)
             scene.items.append(gpu_item)
+            scene.triangles += int(triangles.shape[0])
             positions = np.asarray(item.positions, dtype=np.float32)
             world_points.append(positions @ model[:3, :3].T.astype(np.float32) + model[:3, 3].astype(np.float32))
         require(bool(scene.items), "nothing to draw: no primitive has triangles")
@@ -522,7 +525,7 @@ class Renderer:
         options = options or RenderOptions()
         width, height = _check_options(options, self.ctx.max_samples)
         mgl, ctx = self._mgl, self.ctx
-        targets = self._targets_for((width, height), int(options.samples))
+        targets = self._targets_for((width, height), self.samples_for(scene, options))
         view = camera.view_matrix()
         projection = camera.projection_matrix(width / height)
         view_projection = projection @ view
@@ -573,6 +576,13 @@ class Renderer:
         self._fullscreen["encode"].render(mgl.TRIANGLES, vertices=3)
         pixels = np.frombuffer(targets.output.read(components=4, dtype="u1"), dtype=np.uint8)
         return np.ascontiguousarray(pixels.reshape(height, width, 4)[::-1])
+
+    def samples_for(self, scene: GpuScene, options: RenderOptions) -> int:
+        """The MSAA sample count :meth:`render` uses: ``options.samples``, or :func:`auto_samples` when None."""
+        if options.samples is not None:
+            return int(options.samples)
+        width, height = (int(v) for v in options.size)
+        return auto_samples(scene.triangles, width * height, self.ctx.max_samples)
 
     def _draw_surfaces(self, scene, options, view, view_projection, eye) -> None:
         mgl, program = self._mgl, self._programs["toon"]
@@ -727,12 +737,30 @@ def _check_options(options: RenderOptions, max_samples: int) -> tuple[int, int]:
     require(options.normals in ("none", "normal", "outline"),
             f"normals must be 'none', 'normal' or 'outline', got {options.normals!r}")
     require(int(options.bands) >= 0, f"bands must be >= 0, got {options.bands}")
-    require(0 <= int(options.samples) <= max_samples,
+    require(options.samples is None or 0 <= int(options.samples) <= max_samples,
             f"MSAA samples must be 0..{max_samples} on this OpenGL driver, got {options.samples}")
     light = np.asarray(options.light_direction, dtype=np.float64)
     require(light.shape == (3,) and bool(np.isfinite(light).all()) and float(np.linalg.norm(light)) > 0.0,
             "light direction must be three finite numbers, not all zero")
     return width, height
+
+
+#: :func:`auto_samples` turns MSAA off above this many surface triangles per image pixel.
+AUTO_MSAA_DENSITY = 0.5
+
+
+def auto_samples(triangles: int, pixels: int, max_samples: int) -> int:
+    """MSAA samples for ``RenderOptions.samples = None``: 4 (at most the driver's ``max_samples``) while the scene
+    has at most :data:`AUTO_MSAA_DENSITY` surface triangles per pixel of the image, else 0.
+
+    llvmpipe rasterises every sample of every triangle, so 4x MSAA costs a fixed amount per triangle drawn (about
+    0.3 us per triangle and pass on 2 cores), whatever the triangle covers: on 1,310,720 triangles at 1024x1024 a
+    frame with the hull outline takes 1.05 s instead of 0.36 s. Where triangles are smaller than two pixels,
+    that buys little; below the density the cost is at most a few tenths of a second.
+    """
+    if triangles > AUTO_MSAA_DENSITY * pixels:
+        return 0
+    return min(4, int(max_samples))
 
 
 _shared: list[Renderer] = []
