@@ -335,3 +335,20 @@ def test_draco_leaves_data_a_lines_primitive_shares(models_dir, tmp_path):
     assert "extensions" not in lines and "bufferView" in gltf["accessors"][lines["attributes"]["POSITION"]]
     assert validator.problems(validator.validate(out)) == {}
     assert_within_bounds(load(source), load(out), Compression("draco"), draco=True)
+
+
+def test_zero_normals_are_kept_not_invented(models_dir, tmp_path):
+    """A NORMAL accessor with zero rows is not pushed through the octahedral filter (which would give every zero a
+    direction): it keeps its zeros, and the rest within the float bound."""
+    doc = load(models_dir / "Box.glb")
+    prim = doc.primitives()[0]
+    normals = prim.normals.copy()
+    normals[:4] = 0.0
+    prim.set_attribute("NORMAL", normals)
+    source = tmp_path / "zero.glb"
+    doc.save(source)
+    out = tmp_path / "zero.meshopt.glb"
+    load(source).save(out, compress=Compression("meshopt"))
+    got = load(out).primitives()[0].normals
+    np.testing.assert_array_equal(got[:4], 0.0)
+    assert np.abs(got - normals).max() <= float_bound(16)

@@ -8,7 +8,7 @@ one line (:class:`ToonprepError`) instead of losing it.
 
 meshopt (:data:`MESHOPT`), per accessor, by what it holds:
 
-* unit vectors (NORMAL, TANGENT, and ``_`` attributes whose every row has length 1, e.g. ``_OUTLINE_NORMAL``): the
+* unit vectors (NORMAL, TANGENT and ``_`` attributes whose every row has length 1, e.g. ``_OUTLINE_NORMAL``): the
   octahedral filter at ``normal_bits`` (int8 storage up to 8 bits, int16 above, normalized; KHR_mesh_quantization);
   TANGENT.w keeps its sign. Bound: at most :func:`normal_bound_degrees` (``360° / 2^bits``; 0.35° at the default
   10 bits) between the decoded and the original direction.
@@ -291,6 +291,7 @@ def _encode_meshopt(layout: _Layout, settings: Compression) -> None:
             if filter_name == "NONE" and not np.array_equal(decoded.reshape(stored.shape), stored):
                 raise ToonprepError(f"accessor {index}: meshopt did not give back the data it encoded")
             stored = decoded.reshape(stored.shape)
+            _check_bound(index, values, stored, filter_name, settings)
         view: dict[str, Any] = {"buffer": 1, "byteLength": len(stored.reshape(-1).view(np.uint8))}
         view["byteOffset"] = layout.fallback
         layout.fallback += view["byteLength"] + (-view["byteLength"] % 4)
@@ -363,10 +364,33 @@ def _meshopt_attribute(
     return rows.view(np.uint8).reshape(count, -1), _FLOAT, False, "EXPONENTIAL"
 
 
+def _check_bound(index: int, values: np.ndarray, decoded: np.ndarray, filter_name: str, settings: Compression) -> None:
+    """Refuse to write a filtered accessor whose decoded data is outside the stated bound (a guard, never expected)."""
+    original = values.reshape(len(values), -1).astype(np.float64)
+    if filter_name == "OCTAHEDRAL":
+        codes = decoded.view(np.int8 if decoded.shape[1] == 4 else np.int16).reshape(len(values), 4)
+        got = np.maximum(codes[:, :3] / float(np.iinfo(codes.dtype).max), -1.0)
+        cosine = np.einsum("ij,ij->i", got, original[:, :3]) / np.maximum(
+            np.linalg.norm(got, axis=1) * np.linalg.norm(original[:, :3], axis=1), 1e-30)
+        error = float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).max(initial=0.0))
+        ok = error <= normal_bound_degrees(settings.normal_bits)
+    elif filter_name == "EXPONENTIAL":
+        got = decoded.view(np.float32).reshape(original.shape).astype(np.float64)
+        finite = np.where(np.isfinite(original), original, 0.0)
+        scale = np.abs(finite).max(axis=1, initial=0.0)
+        error = float((np.abs(got - finite).max(axis=1, initial=0.0) - float_bound(settings.float_bits) * scale).max(
+            initial=0.0))
+        ok = error <= 0.0
+    else:
+        return
+    if not ok:
+        raise ToonprepError(f"accessor {index}: meshopt's {filter_name.lower()} filter missed its stated bound")
+
+
 def _is_unit(role: str, floats: np.ndarray) -> bool:
-    if role in ("NORMAL", "TANGENT"):
-        return True
-    if not role.startswith("_") or floats.shape[1] not in (3, 4) or not len(floats):
+    """NORMAL, TANGENT or a ``_`` attribute whose every row is a unit vector (TANGENT-like w of +-1 in a 4th column);
+    one zero, NaN or unnormalized row keeps the whole accessor on the exponential filter, which keeps it as it is."""
+    if not (role in ("NORMAL", "TANGENT") or role.startswith("_")) or floats.shape[1] not in (3, 4) or not len(floats):
         return False
     lengths = np.sqrt(np.einsum("ij,ij->i", floats[:, :3], floats[:, :3]))
     unit = bool(np.all(np.abs(lengths - 1.0) <= _UNIT_TOLERANCE))
