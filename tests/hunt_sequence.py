@@ -1,0 +1,423 @@
+"""Replayable edit sessions for the data-loss hunt: actions, the model of what each may write, and the invariants.
+
+An *action* is a plain dict (JSON-ready, so a failing sequence prints and pastes into a regression test):
+
+* ``{"step": NAME, "options": {...}}`` for every step of :data:`toonprep.steps.STEPS`, applied through the Python
+  API (``options_from_dict``, as a pipeline file does);
+* ``{"step": "paint", "strokes": [...]}``: a stroke file replayed headless through :class:`PaintSession`; each
+  stroke names its points by ``at`` (fractions in [0, 1) of the session's rows, so the same action paints the same
+  vertices on every replay) and its radius by ``radius`` (multiples of the session's default radius);
+* ``{"step": "save", "name": "a.gltf", "reload": bool}``: save into the session's output folder, then optionally
+  load that file back and go on from it.
+
+:class:`Session` applies actions to one input and, after each, saves a snapshot (.glb) and checks, with the
+independent reader of :mod:`hunt_oracle`:
+
+1. the input's content holds, except what the actions asked toonprep to write (:class:`hunt_oracle.Allowance`);
+2. the previous state's content holds, except what this action may write (so toonprep does not destroy its own
+   earlier results either: paint, edits, an alpha width);
+3. a refused action (``ToonprepError``) leaves the document byte for byte as it was, and only refusals a user is
+   meant to get are accepted (:data:`EXPECTED_REFUSALS`);
+4. re-running a normal step with the options of its last run changes no NORMAL, whatever came after it (normal
+   edits are layers: a rerun recomputes its own layer and re-applies the later ones, paint included), unless a
+   layer below it changed since (then it was carried onto a new start, and recomputing it may differ);
+5. a save writes what the document holds, a .glb output holds every byte (no external file), and no save changes
+   a file an earlier output in the folder still needs;
+6. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
+   actions on a fresh load gives the same bytes.
+
+Problems are collected as lines in ``Session.problems`` (``step N (action): what``), not raised, so one run reports
+every invariant it breaks.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import re
+import shutil
+import warnings
+from pathlib import Path
+from typing import Any
+
+import hunt_oracle as oracle
+import numpy as np
+
+from toonprep.errors import ToonprepError
+from toonprep.gltf import Document, load
+
+NORMAL_STEPS = ("transfer-normals", "edit-normals")
+#: Refusals a user is meant to get for the random options the hunt draws (anything else is reported).
+EXPECTED_REFUSALS = [
+    r"already holds",  # a channel with data and no overwrite
+    r"normal texture, which needs TANGENT",
+    r"the selection matches no triangle primitive",
+    r"no selected primitive has the mask source",
+    r"too degenerate|needs at least \d+ points|cannot fit|fit",  # proxy fitting on flat or tiny selections
+    r"needs a mesh or smoothed proxy",
+    r"no material",
+    r"no selected triangle to smooth",
+    r"has no COLOR_\d+ to read the width from",
+    r"would leave .* empty",  # --target uv:N / color:N past the next free set without fill_sets (issue 10 item 7)
+    r"name applies to the attribute target only",  # the threejs preset's name with another target
+    r"encoding for the \w+ target must be one of",  # a preset's encoding with another target
+    r"the tangent target stores object-space normals only",  # a tangent-space preset with the tangent target
+    r"nothing to paint",
+    r"can only follow one in the file",  # a mask brush on COLOR_1 of a primitive without COLOR_0
+]
+#: Known refusals that are bugs (issue 10), so the hunt tells them apart from new ones.
+KNOWN_BAD_REFUSALS = {
+    "item 4: tangent space without UVs": r"no TANGENT.*(TEXCOORD|UV)|--space object",
+}
+
+
+def edit_instance_field() -> str | None:
+    """The edit-normals option that names a step instance (``--as NAME`` / ``id``), or None while it does not exist."""
+    from toonprep.steps import edit_normals
+
+    fields = {f.name for f in dataclasses.fields(edit_normals.Options)}
+    return next((name for name in ("id", "instance", "as_name", "step_id") if name in fields), None)
+
+
+def normal_key(action: dict[str, Any]) -> str:
+    """Which normal-step instance an action runs: ``transfer-normals``, ``edit-normals`` or ``edit-normals#NAME``."""
+    name = action["step"]
+    instance = edit_instance_field()
+    if name == "edit-normals" and instance and action["options"].get(instance):
+        return f"{name}#{action['options'][instance]}"
+    return name
+
+
+def describe(action: dict[str, Any]) -> str:
+    return json.dumps(action, sort_keys=True, separators=(",", ":"))
+
+
+# ------------------------------------------------------------------------------------------------ applying actions
+def paint_strokes(session: Any, strokes: list[dict[str, Any]]) -> dict[str, Any]:
+    """The strokes-file content for ``strokes`` (``at``/``radius`` resolved against the session, see module doc)."""
+    rows = len(session.positions)
+    entries = []
+    for stroke in strokes:
+        entry = {k: v for k, v in stroke.items() if k not in ("at", "radius")}
+        entry["points"] = [[float(c) for c in session.positions[min(int(u * rows), rows - 1)]] for u in stroke["at"]]
+        entry["radius"] = float(session.default_radius * stroke["radius"])
+        entries.append(entry)
+    return {"format": "toonprep-strokes", "version": 1, "space": "world", "strokes": entries}
+
+
+def apply_action(doc: Document, action: dict[str, Any], outputs: Path) -> Document:
+    """Apply one action to ``doc`` (in place), returning the document to go on with (a reload gives a new one)."""
+    name = action["step"]
+    if name == "paint":
+        from toonprep.preview import paint
+
+        session = paint.PaintSession(doc)
+        for stroke in paint.strokes_from_json(paint_strokes(session, action["strokes"]), paint.Brush()):
+            session.apply(stroke)
+        session.write()
+        return doc
+    if name == "remove-bake":
+        from toonprep.steps import bake_outline_normals
+
+        bake_outline_normals.remove(doc)
+        return doc
+    if name == "save":
+        path = outputs / action["name"]
+        doc.save(path)
+        return load(path) if action.get("reload") else doc
+    from toonprep.steps import options_from_dict, step_module
+
+    step_module(name).apply(doc, options_from_dict(name, action["options"]))
+    return doc
+
+
+def bake_channel(options: dict[str, Any]) -> tuple[str, str]:
+    """(target kind, channel) a bake writes, from its options alone (the hunt's own reading of the documented
+    presets and targets, not toonprep's)."""
+    presets = {"liltoon": "color:0", "unity-uv": "uv:3", "tangent": "tangent", "threejs": "attribute"}
+    target = options.get("target") or presets.get(options.get("preset") or "", "attribute")
+    kind, _, number = target.partition(":")
+    if kind == "attribute":
+        return kind, options.get("name") or "_OUTLINE_NORMAL"
+    if kind == "tangent":
+        return kind, "TANGENT"
+    return kind, {"color": "COLOR", "uv": "TEXCOORD"}[kind] + f"_{int(number or 0)}"
+
+
+# ------------------------------------------------------------------------------------------------ the session
+class Session:
+    """One input and the actions applied to it, with every invariant checked after each (module docstring)."""
+
+    def __init__(self, source: Path, workdir: Path, validate: bool = True):
+        self.source = Path(source)
+        self.workdir = Path(workdir)
+        self.snapshots_dir = self.workdir / "snapshots"
+        self.outputs_dir = self.workdir / "out"
+        self.snapshots_dir.mkdir(parents=True, exist_ok=True)
+        self.outputs_dir.mkdir(parents=True, exist_ok=True)
+        self.validate = validate
+        self.input = oracle.read_asset(self.source)
+        self.doc = load(self.source)
+        self.actions: list[dict[str, Any]] = []
+        self.outcomes: list[str] = []
+        self.problems: list[str] = []
+        self.snapshots: list[Path] = []
+        self.outputs: dict[Path, dict[Path, str]] = {}  # output -> {file it needs: sha256 when written}
+        self.allowance = oracle.Allowance()  # what the actions so far may have changed relative to the input
+        self.bake: dict[str, Any] | None = None  # options of the bake now in the document
+        self.normal_runs: dict[str, dict[str, Any]] = {}  # normal step instance -> options of its last run
+        self.layers: list[str] = []  # normal step instances, bottom layer first
+        self.stale: set[str] = set()  # instances above a layer that changed since they last ran
+        self.normal_edited = False  # a normal step or a normal brush changed NORMAL
+        self.widths: set[str] = set()  # COLOR channels whose alpha holds a width toonprep knows (painted, baked)
+        self.overwritten: set[str] = set()  # input channels a bake replaced with overwrite, until it moves away
+        self.previous = self._snapshot("start")
+
+    # -------------------------------------------------------------------------------------------- running
+    def run(self, action: dict[str, Any]) -> str:
+        """Apply ``action``, check every invariant, return ``ok`` or ``refused: MESSAGE``."""
+        index = len(self.actions)
+        self.actions.append(action)
+        where = f"step {index + 1} ({describe(action)})"
+        before = self.previous
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.doc = apply_action(self.doc, action, self.outputs_dir)
+        except ToonprepError as err:
+            outcome = f"refused: {err}"
+            self._check_refusal(where, str(err))
+        else:
+            outcome = "ok"
+        self.outcomes.append(outcome)
+        after = self._snapshot(f"step{index + 1:02d}")
+        if outcome != "ok":
+            if after.read_bytes() != before.read_bytes():
+                self.problems.append(f"{where}: refused ({outcome[9:]}) but the document changed")
+            self.previous = after
+            return outcome
+        runs_before, stale_before = dict(self.normal_runs), set(self.stale)
+        new, old = oracle.read_asset(after), oracle.read_asset(before)
+        step_allowance = self._model(action, before)
+        if action["step"] in (*NORMAL_STEPS, "paint") and _normals_changed(old, new):
+            self.normal_edited = True
+        for line in oracle.compare(self.input, new, self._input_allowance()):
+            self.problems.append(f"{where}: vs the input: {line}")
+        for line in oracle.compare(old, new, step_allowance, skip_owned=True):
+            self.problems.append(f"{where}: vs the step before: {line}")
+        if action["step"] in NORMAL_STEPS:
+            self._check_rerun(where, action, old, new, runs_before, stale_before)
+        if action["step"] == "save":
+            self._check_save(where, action, after)
+        self.previous = after
+        return outcome
+
+    def _check_refusal(self, where: str, message: str) -> None:
+        for item, pattern in KNOWN_BAD_REFUSALS.items():
+            if re.search(pattern, message):
+                self.problems.append(f"{where}: refused ({message}) [issue 10 {item}]")
+                return
+        if not any(re.search(pattern, message) for pattern in EXPECTED_REFUSALS):
+            self.problems.append(f"{where}: unexpected refusal: {message}")
+
+    def _snapshot(self, label: str) -> Path:
+        """Save a copy of the document (the document itself is not touched) and remember it for the validator."""
+        path = self.snapshots_dir / f"{label}.glb"
+        copy.deepcopy(self.doc).save(path)
+        self.snapshots.append(path)
+        return path
+
+    # -------------------------------------------------------------------------------------------- the model
+    def _model(self, action: dict[str, Any], before: Path) -> oracle.Allowance:
+        """Update what may differ from the input after ``action``; return what ``action`` alone may change."""
+        name = action["step"]
+        step = oracle.Allowance()
+        if name == "bake-outline-normals":
+            step = self._bake_allowance(action["options"], before)
+        elif name == "remove-bake":
+            step = self._bake_allowance(None, before)
+        elif name in NORMAL_STEPS:
+            step.allow("NORMAL")
+            mesh = action["options"].get("mesh")
+            for m in (mesh or [None]):
+                self.allowance.allow("NORMAL", mesh=None if m is None else int(m))
+            key = normal_key(action)
+            if key not in self.layers:
+                self.layers.append(key)  # a new instance is the top layer
+            elif self.normal_runs.get(key) != action["options"]:
+                for above in self.layers[self.layers.index(key) + 1 :]:
+                    self.stale.add(above)  # re-applied onto a new start (carried), not recomputed
+            self.stale.discard(key)
+            self.normal_runs[key] = action["options"]
+        elif name == "paint":
+            for stroke in action["strokes"]:
+                if stroke.get("brush") == "mask":
+                    semantic, component = _mask_channel(stroke.get("channel", "color.a"))
+                    step.allow(semantic)
+                    self.allowance.allow(semantic, None if component is None else {component})
+                    if component == 3:
+                        self.widths.add(semantic)
+                else:
+                    step.allow("NORMAL")
+                    self.allowance.allow("NORMAL")
+        return step
+
+    def _input_allowance(self) -> oracle.Allowance:
+        """What may differ from the input now: the edits so far, and the input channel the bakes since the last
+        redirect replaced with ``overwrite`` (redirecting or removing the bake must bring the input's data back)."""
+        allowance = copy.deepcopy(self.allowance)
+        for channel in self.overwritten:
+            allowance.allow(channel)
+        return allowance
+
+    def _bake_allowance(self, options: dict[str, Any] | None, before: Path) -> oracle.Allowance:
+        """What a bake (``options``; None: ``remove``) may change. It writes its channel (an alpha holding a width
+        toonprep knows stays unless ``width`` is given), fills lower sets and the next free set, generates TANGENT
+        and (where there is none, and no normal edit since) NORMAL, and takes back what the previous bake wrote;
+        a channel of the input changes only with ``overwrite`` (checked against the input)."""
+        kind, channel = bake_channel(options) if options is not None else ("none", "")
+        old = oracle.read_asset(before)
+        step = oracle.Allowance()
+        previous = bake_channel(self.bake) if self.bake is not None else None
+        meshes = self.input.json.get("meshes", [])
+        for m, mesh in enumerate(old.json.get("meshes", [])):
+            for p, prim in enumerate(mesh.get("primitives", [])):
+                key = (m, p)
+                attributes = prim.get("attributes", {})
+                had = meshes[m]["primitives"][p]["attributes"] if m < len(meshes) else {}
+                if channel:
+                    keep_alpha = kind == "color" and channel in self.widths and options.get("width") is None
+                    step.allow(channel, {0, 1, 2} if keep_alpha else None, primitive=key)
+                if ("NORMAL" not in attributes and options is not None) or (
+                        "NORMAL" not in had and not self.normal_edited):
+                    step.allow("NORMAL", primitive=key)
+                for semantic in list(attributes) + ["TANGENT"]:
+                    if semantic not in had and (semantic == "TANGENT" or re.fullmatch(r"(COLOR|TEXCOORD)_\d+",
+                                                                                        semantic)):
+                        step.allow(semantic, primitive=key)  # fills, next free sets, generated tangents
+                if previous is not None and previous[1] != channel:
+                    step.allow(previous[1], primitive=key)  # toonprep's own; the input check wants its data back
+        if previous is not None and previous[0] == "color" and previous[1] != channel and previous[1] in (
+                self.input_channels):
+            self.widths.discard(previous[1])  # the input's channel comes back, with its own alpha
+        if kind == "color":
+            self.widths.add(channel)
+        self.overwritten = {c for c in self.overwritten if c == channel}  # a bake elsewhere gives the rest back
+        if options is not None and options.get("overwrite"):
+            self.overwritten.add(channel)
+        self.bake = options
+        return step
+
+    @property
+    def input_channels(self) -> set[str]:
+        return {name for mesh in self.input.json.get("meshes", []) for prim in mesh.get("primitives", [])
+                for name in prim.get("attributes", {})}
+
+    # -------------------------------------------------------------------------------------------- checks
+    def _check_rerun(self, where: str, action: dict[str, Any], old: oracle.Asset, new: oracle.Asset,
+                     runs_before: dict[str, dict[str, Any]], stale_before: set[str]) -> None:
+        """A normal step run again with the options of its last run leaves NORMAL as it was (its layer comes out
+        the same, and the layers above it are re-applied to the same start), unless a layer below it changed."""
+        key = normal_key(action)
+        if runs_before.get(key) != action["options"] or key in stale_before:
+            return
+        last = max(i for i, a in enumerate(self.actions[:-1]) if a["step"] in NORMAL_STEPS and normal_key(a) == key)
+        for m, mesh in enumerate(old.json.get("meshes", [])):
+            if oracle.is_owned(mesh):
+                continue
+            for p in range(len(mesh["primitives"])):
+                a = oracle.primitive_content(old, m, p)["attributes"].get("NORMAL")
+                b = oracle.primitive_content(new, m, p)["attributes"].get("NORMAL")
+                if a is not None and not oracle.same(a, b):
+                    between = [a2["step"] for a2 in self.actions[last + 1 : -1]]
+                    self.problems.append(f"{where}: re-running {key} with the same options changed NORMAL of mesh "
+                                         f"{m} primitive {p} (steps in between: {between})")
+                    return
+
+    def _check_save(self, where: str, action: dict[str, Any], snapshot: Path) -> None:
+        path = self.outputs_dir / action["name"]
+        saved = oracle.read_asset(path)
+        for line in oracle.compare(oracle.read_asset(snapshot), saved):
+            self.problems.append(f"{where}: the saved file differs from the document: {line}")
+        if path.suffix == ".glb":
+            external = sorted(str(f.name) for f in saved.external_files())
+            if external:
+                self.problems.append(f"{where}: the .glb output needs files beside it: {external}")
+        for other, files in self.outputs.items():
+            if other == path.resolve():
+                continue
+            changed = sorted(f.name for f, digest in files.items() if _sha(f) != digest)
+            if changed:
+                self.problems.append(f"{where}: saving {path.name} changed {changed}, which the earlier output "
+                                     f"{other.name} needs")
+        self.outputs[path.resolve()] = {f: _sha(f) for f in {path.resolve(), *saved.external_files()}}
+
+    def finish(self, replay: bool = True) -> list[str]:
+        """The checks at the end: the validator over every snapshot and output, and a replay from a fresh load."""
+        if self.validate:
+            import validator
+
+            files = self.snapshots + sorted(self.outputs)
+            reports = validator.validate_many([self.source, *files])
+            base = reports[self.source]
+            for path in files:
+                new = validator.new_issues(base, reports[path])
+                if new:
+                    messages = sorted({f"{i['code']} {i['pointer']}: {i['message']}" for i in reports[path]["issues"]
+                                       if i["severity"] <= 1 and any(n.startswith(i["code"] + " ") for n in new)})
+                    self.problems.append(f"{path.name}: validator reports new issues {new}: {messages[:3]}")
+        if replay and self.actions:
+            again = Session(self.source, self.workdir / "replay", validate=False)
+            for action in self.actions:
+                again.run(action)
+            for mine, theirs in zip(self.snapshots, again.snapshots, strict=True):
+                if mine.read_bytes() != theirs.read_bytes():
+                    self.problems.append(f"replaying the same actions gave different bytes at {mine.name}")
+                    break
+            for path in sorted(self.outputs):
+                twin = again.outputs_dir / path.name
+                if twin.read_bytes() != path.read_bytes():
+                    self.problems.append(f"replaying the same actions gave a different {path.name}")
+        return self.problems
+
+    def cleanup(self) -> None:
+        shutil.rmtree(self.workdir, ignore_errors=True)
+
+
+def _normals_changed(old: oracle.Asset, new: oracle.Asset) -> bool:
+    for m, mesh in enumerate(old.json.get("meshes", [])):
+        for p in range(len(mesh["primitives"])):
+            if not oracle.same(oracle.primitive_content(old, m, p)["attributes"].get("NORMAL"),
+                               oracle.primitive_content(new, m, p)["attributes"].get("NORMAL")):
+                return True
+    return False
+
+
+def _mask_channel(text: str) -> tuple[str, int | None]:
+    if text.startswith("_"):
+        return text, None
+    base, _, component = text.partition(".")
+    number = 0 if base.lower() == "color" else int(base.split("_")[1])
+    return f"COLOR_{number}", "rgba".index(component)
+
+
+def _sha(path: Path) -> str:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return "missing"
+
+
+def run_actions(source: Path, workdir: Path, actions: list[dict[str, Any]], validate: bool = True,
+                replay: bool = True) -> Session:
+    """A :class:`Session` that ran ``actions`` and its final checks (regression tests call this)."""
+    session = Session(source, workdir, validate=validate)
+    for action in actions:
+        session.run(action)
+    session.finish(replay=replay)
+    return session
+
+
+__all__ = ["Session", "apply_action", "run_actions", "edit_instance_field", "np"]

@@ -1,0 +1,286 @@
+"""A stateful property test that hunts for data loss on real assets (issue 10 part 5).
+
+The machine (:class:`DataLossHunt`) loads a model of ``../shared/models`` (the built-in demo robot when the corpus
+is absent) and runs a random sequence of actions on it: bake-outline-normals with a random preset, target, space,
+encoding, width, scope and overwrite; build-adjacency; extract-edges; transfer-normals with a random proxy (analytic
+shapes, a smoothed copy, a corpus mesh); edit-normals (unnamed, and named once the step has instances); a replayed
+paint stroke (normal brushes and mask brushes on COLOR and custom channels); embed-ramp; save as .glb or .gltf,
+optionally reloading the file. Every action runs through :class:`hunt_sequence.Session`, which checks after each
+one, with the independent reader of :mod:`hunt_oracle`, that nothing toonprep was not asked to write changed (vs
+the input and vs the state before), that refusals change nothing, that re-running a normal step is stable and that
+saves are self-contained; at the end of each example it runs the Khronos validator over every state (one Node
+process) and replays the actions on a fresh load, which must give the same bytes.
+
+Budget: CI runs a fixed, derandomized set of examples (``EXAMPLES`` x up to ``STEPS`` actions, well under a minute
+here). ``TOONPREP_HUNT_EXAMPLES=N`` runs N random examples instead (``TOONPREP_HUNT_SEED`` fixes the seed,
+``TOONPREP_HUNT_STEPS`` the sequence length), e.g. ``TOONPREP_HUNT_EXAMPLES=500 pytest tests/test_data_loss_hunt.py``.
+
+Known open items of issue 10 that the fixed run would hit are listed in :data:`KNOWN_OPEN`; each has a strict-xfail
+regression test in tests/test_data_loss_regressions.py, and the hunt tolerates exactly those problem lines until
+the entry is removed (``TOONPREP_HUNT_STRICT=1`` tolerates nothing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import shutil
+import tempfile
+from datetime import timedelta
+from pathlib import Path
+
+import pytest
+import validator
+from conftest import CORPUS, MODELS
+from hunt_sequence import Session, edit_instance_field
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, initialize, precondition, rule
+
+from toonprep.steps import bake_outline_normals
+
+EXAMPLES = int(os.environ.get("TOONPREP_HUNT_EXAMPLES", "0") or 0)
+STEPS = int(os.environ.get("TOONPREP_HUNT_STEPS", "10"))
+RANDOM = EXAMPLES > 0
+#: Problem lines of issue-10 items still being fixed (pattern -> regression test); see the module docstring.
+KNOWN_OPEN: dict[str, str] = {
+    r"\(\{\"options\":\{.*\"step\":\"bake-outline-normals\"\}\): vs the step before: .*NORMAL changed":
+        "test_bake_rerun_keeps_a_normal_edit_on_a_primitive_that_had_no_normal",
+    r"\(\{\"step\":\"remove-bake\"\}\): vs the step before: .*NORMAL is gone":
+        "test_removing_the_bake_keeps_a_normal_edit_made_after_it",
+    r"MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY": "test_bake_moved_away_keeps_colour_sets_contiguous",
+    r"\"keep_sharp\":true.*re-running edit-normals with the same options changed NORMAL .*in between: \[.*paint":
+        "test_rerun_of_a_no_op_keep_sharp_edit_after_paint_keeps_the_paint",
+}
+
+pytestmark = pytest.mark.skipif(
+    not validator.available() and os.environ.get("TOONPREP_REQUIRE_VALIDATOR") != "1",
+    reason="Khronos glTF-Validator not installed (run: npm install --prefix tools/validator)",
+)
+
+
+def _models() -> list[Path]:
+    if CORPUS:
+        return CORPUS
+    from toonprep.demo import demo_document
+
+    folder = Path(tempfile.mkdtemp(prefix="toonprep-hunt-demo-"))
+    path = folder / "demo.glb"
+    demo_document().save(path)
+    return [path]
+
+
+MODEL_PATHS = _models()
+#: Mesh proxies for transfer-normals: corpus files (absolute paths, the same on every replay).
+MESH_PROXIES = [str(MODELS / name) for name in ("Box.glb", "Duck.glb") if (MODELS / name).is_file()]
+
+BAKE_FIELDS = {f.name for f in dataclasses.fields(bake_outline_normals.Options)}
+TARGETS = ["attribute", "tangent", "color", "color:0", "color:1", "uv:0", "uv:1", "uv:3", "uv:99"]
+ENCODINGS = {"attribute": ["float"], "tangent": ["float"], "color": ["unorm8", "unorm16", "float"],
+             "uv": ["octahedral", "unorm16"]}
+unit_vectors = st.sampled_from([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.6, 0.0, 0.8]])
+points = st.sampled_from([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.5, 0.5, 0.5]])
+
+
+@st.composite
+def bake_options(draw: st.DrawFn) -> dict:
+    options: dict = {}
+    if draw(st.booleans()):
+        options["preset"] = draw(st.sampled_from(["liltoon", "unity-uv", "tangent", "threejs"]))
+    if "preset" not in options or draw(st.booleans()):
+        options["target"] = draw(st.sampled_from(TARGETS))
+    kind = (options.get("target") or {"liltoon": "color", "unity-uv": "uv", "tangent": "tangent"}.get(
+        options.get("preset", ""), "attribute")).split(":")[0]
+    if kind != "tangent" and draw(st.booleans()):
+        options["space"] = draw(st.sampled_from(["object", "tangent"]))
+    if draw(st.booleans()):
+        options["encoding"] = draw(st.sampled_from(ENCODINGS[kind]))
+    if kind == "color" and draw(st.booleans()):
+        options["width"] = draw(st.sampled_from([0.5, 1.0, "color.r"]))
+    if kind == "attribute" and draw(st.booleans()):
+        options["name"] = "_OUTLINE"
+    for flag in ("fill_sets", "next_free"):  # options that exist once issue 10 item 7 is in
+        if flag in BAKE_FIELDS and kind in ("color", "uv") and draw(st.booleans()):
+            options[flag] = True
+    options["scope"] = draw(st.sampled_from(["mesh", "primitive", "scene"]))
+    if draw(st.integers(0, 3)) == 0:
+        options["overwrite"] = True
+    return options
+
+
+@st.composite
+def selection(draw: st.DrawFn) -> dict:
+    options: dict = {}
+    if draw(st.integers(0, 3)) == 0:
+        options["mesh"] = ["0"]
+    options["mix"] = draw(st.sampled_from(["blend", "copy", "add"]))
+    options["factor"] = draw(st.sampled_from([1.0, 0.5]))
+    if draw(st.integers(0, 3)) == 0:
+        options["keep_sharp"] = True
+    return options
+
+
+@st.composite
+def edit_options(draw: st.DrawFn) -> dict:
+    operation = draw(st.sampled_from(["radial", "directional", "align", "flatten", "smooth", "reset"]))
+    options = {"operation": operation, **draw(selection())}
+    if operation == "directional":
+        options["target"] = draw(points)
+    if operation in ("align", "flatten"):
+        options["axis"] = draw(unit_vectors)
+    if operation == "smooth":
+        options["iterations"] = draw(st.integers(1, 4))
+    instance = edit_instance_field()
+    if instance is not None:
+        name = draw(st.sampled_from([None, "a", "b"]))
+        if name is not None:
+            options[instance] = name
+    return options
+
+
+@st.composite
+def transfer_options(draw: st.DrawFn) -> dict:
+    proxy = draw(st.sampled_from(["sphere", "ellipsoid", "capsule", "cylinder", "plane", "box", "smoothed:5",
+                                  *[f"mesh:{p}" for p in MESH_PROXIES]]))
+    mapping = draw(st.sampled_from(["nearest-interpolated", "projected", "nearest-vertex"]))
+    return {"proxy": proxy, "mapping": mapping, **draw(selection())}
+
+
+@st.composite
+def strokes(draw: st.DrawFn) -> list:
+    out = []
+    for _ in range(draw(st.integers(1, 2))):
+        brush = draw(st.sampled_from(["toward", "smooth", "flatten", "reset", "mask"]))
+        stroke = {"brush": brush, "at": draw(st.lists(st.sampled_from([0.0, 0.13, 0.5, 0.77]), min_size=1,
+                                                      max_size=3)),
+                  "radius": draw(st.sampled_from([1.0, 4.0, 20.0])), "strength": draw(st.sampled_from([0.5, 1.0]))}
+        if brush == "toward":
+            stroke["direction"] = draw(unit_vectors)
+        if brush == "mask":
+            stroke["channel"] = draw(st.sampled_from(["color.a", "color.r", "_MASK", "color_1.g"]))
+            stroke["value"] = draw(st.sampled_from([0.0, 0.25]))
+        if draw(st.booleans()):
+            stroke["keep_sharp"] = True
+        out.append(stroke)
+    return out
+
+
+class DataLossHunt(RuleBasedStateMachine):
+    """Random edit sessions on one real model; every check lives in :class:`hunt_sequence.Session`."""
+
+    session: Session | None = None
+    tainted = False
+
+    @initialize(model=st.sampled_from(MODEL_PATHS))
+    def load_model(self, model: Path) -> None:
+        self.session = Session(model, Path(tempfile.mkdtemp(prefix="toonprep-hunt-")))
+
+    def _run(self, action: dict) -> None:
+        self.session.run(action)
+        self._raise_problems()
+
+    def _raise_problems(self) -> None:
+        """Fail on the first problem that is not a known open one; after a known one the session no longer
+        matches the hunt's model, so the rest of the example only runs (a crash still fails)."""
+        for problem in self.session.problems:
+            if _known(problem):
+                self.tainted = True
+                return
+            assert self.tainted, "\n".join([f"model {self.session.source.name}", *self.session.problems])
+
+    @rule(options=bake_options())
+    def bake_outline_normals(self, options: dict) -> None:
+        self._run({"step": "bake-outline-normals", "options": options})
+
+    @precondition(lambda self: hasattr(bake_outline_normals, "remove"))
+    @rule()
+    def remove_bake(self) -> None:
+        """Undo the bakes (bake_outline_normals.remove): replaced channels must come back."""
+        self._run({"step": "remove-bake"})
+
+    @rule(border=st.sampled_from(["opposite", "repeat"]), tolerance=st.sampled_from([0.0, 1e-4]))
+    def build_adjacency(self, border: str, tolerance: float) -> None:
+        self._run({"step": "build-adjacency", "options": {"border": border, "weld_tolerance": tolerance}})
+
+    @rule(types=st.sampled_from([["crease", "border", "material"], ["seam"], ["crease", "non_manifold"]]),
+          angle=st.sampled_from([30.0, 60.0, 89.0]))
+    def extract_edges(self, types: list, angle: float) -> None:
+        self._run({"step": "extract-edges", "options": {"types": types, "crease_angle": angle}})
+
+    @rule(options=transfer_options())
+    def transfer_normals(self, options: dict) -> None:
+        self._run({"step": "transfer-normals", "options": options})
+
+    @rule(options=edit_options())
+    def edit_normals(self, options: dict) -> None:
+        self._run({"step": "edit-normals", "options": options})
+
+    @precondition(lambda self: self.session is not None and self.session.normal_runs)
+    @rule(data=st.data())
+    def rerun_normal_step(self, data: st.DataObject) -> None:
+        """Run a normal step again with the options of its last run (the rerun invariant's trigger)."""
+        keys = sorted(self.session.normal_runs)
+        key = data.draw(st.sampled_from(keys))
+        self._run({"step": key.split("#")[0], "options": self.session.normal_runs[key]})
+
+    @rule(stroke_list=strokes())
+    def paint(self, stroke_list: list) -> None:
+        self._run({"step": "paint", "strokes": stroke_list})
+
+    @rule(material=st.sampled_from(["0", "1"]), preset=st.sampled_from(["two-tone", "tf2-lightwarp"]))
+    def embed_ramp(self, material: str, preset: str) -> None:
+        self._run({"step": "embed-ramp", "options": {"material": material, "ramp": {"preset": preset}}})
+
+    @rule(name=st.sampled_from(["a", "b"]), suffix=st.sampled_from([".glb", ".gltf"]), reload=st.booleans())
+    def save(self, name: str, suffix: str, reload: bool) -> None:
+        self._run({"step": "save", "name": name + suffix, "reload": reload})
+
+    def teardown(self) -> None:
+        if self.session is None:
+            return
+        STATS["examples"] += 1
+        STATS["actions"] += len(self.session.actions)
+        STATS["refused"] += sum(o != "ok" for o in self.session.outcomes)
+        STATS["models"].add(self.session.source.name)
+        try:
+            self.session.finish()
+            self._raise_problems()
+        finally:
+            self.session.cleanup()
+
+
+STATS: dict = {"examples": 0, "actions": 0, "refused": 0, "models": set()}
+
+
+def _known(problem: str) -> bool:
+    if os.environ.get("TOONPREP_HUNT_STRICT") == "1":
+        return False
+    return any(re.search(pattern, problem) for pattern in KNOWN_OPEN)
+
+
+DataLossHunt.TestCase.settings = settings(
+    max_examples=EXAMPLES or 60,
+    stateful_step_count=STEPS,
+    deadline=timedelta(seconds=60),
+    derandomize=not RANDOM,
+    database=None,
+    print_blob=RANDOM,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large],
+)
+if RANDOM and os.environ.get("TOONPREP_HUNT_SEED"):
+    from hypothesis import seed
+
+    DataLossHunt.TestCase = seed(int(os.environ["TOONPREP_HUNT_SEED"]))(DataLossHunt.TestCase)
+
+TestDataLossHunt = DataLossHunt.TestCase
+
+
+def teardown_module() -> None:
+    """Say how much was hunted (shown with ``pytest -s``; shrinking and replays count as examples too)."""
+    import sys
+
+    print(f"\ndata-loss hunt: {STATS['examples']} examples, {STATS['actions']} actions "
+          f"({STATS['refused']} refused), {len(STATS['models'])} models", file=sys.stderr)
+    if not CORPUS and MODEL_PATHS:
+        shutil.rmtree(MODEL_PATHS[0].parent, ignore_errors=True)
