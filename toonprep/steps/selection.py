@@ -195,6 +195,7 @@ def finish(
         if not active.any():
             if target.had_layer:  # a previous run's edit: take the layer out
                 write_layer(prim, key, None)
+                _warn_if_outline_frame_changed(prim)
                 row["restored"] = True
             rows.append(row)
             continue
@@ -217,18 +218,18 @@ def record_instance(doc: Document, step: str, instance: str | None, options: dic
 
     before = doc.recorded_steps()
     old = next((entry for entry in before if same(entry)), None)
-    plain = json.loads(json.dumps(options))  # as the file will hold it (tuples become lists)
-    previous = json.loads(json.dumps(old["options"])) if old is not None and isinstance(old.get("options"), dict) \
-        else None
-    differs = [k for k in {**plain, **previous} if previous.get(k) != plain.get(k)] if previous is not None else []
-    if instance is None and differs:
-        what = ", ".join(f"{k.replace('_', '-')} {json.dumps(previous[k])}" for k in differs if k in previous)
-        warnings.warn(
-            f"{step} replaced the earlier unnamed {step} ({what}); give each edit its own name (--as NAME, id in a "
-            "pipeline) to stack them",
-            UserWarning,
-            stacklevel=3,
-        )
+    previous = old.get("options") if old is not None else None
+    if instance is None and isinstance(previous, dict):
+        previous, plain = json.loads(json.dumps(previous)), json.loads(json.dumps(options))  # as the file holds them
+        differs = [k for k in {**plain, **previous} if previous.get(k) != plain.get(k)]
+        if differs:
+            what = ", ".join(f"{k.replace('_', '-')} {json.dumps(previous[k])}" for k in differs if k in previous)
+            warnings.warn(
+                f"{step} replaced the earlier unnamed {step} ({what}); give each edit its own name (--as NAME, id in "
+                "a pipeline) to stack them",
+                UserWarning,
+                stacklevel=3,
+            )
     doc.record_step(step, options)  # the version, and this entry last
     record = doc.json["asset"]["extras"]["toonprep"]
     entry = {"name": step, "options": options} if instance is None else {"name": step, "id": instance,
