@@ -123,6 +123,13 @@ def test_altered_values_zero_normals_and_degenerate_triangles(models_dir, tmp_pa
     normals = prim.normals.copy()
     normals[:3] = 0.0
     prim.set_attribute("NORMAL", normals)
+    positions = prim.positions.copy()
+    low, high = positions.min(axis=0).tolist(), positions.max(axis=0).tolist()
+    positions[5] = np.nan  # toonprep refuses to write NaN: these bytes come from "another tool"
+    view = doc.add_buffer_view(positions.astype("<f4").tobytes(), target=34962)
+    doc.json["accessors"].append({"bufferView": view, "componentType": 5126, "count": len(positions), "type": "VEC3",
+                                  "min": low, "max": high})
+    prim.attributes["POSITION"] = len(doc.json["accessors"]) - 1
     triangles = prim.triangles.copy()
     triangles[0, 1] = triangles[0, 0]
     prim.json["indices"] = doc.add_accessor(triangles.reshape(-1).astype(np.uint16), target=34963)
@@ -131,6 +138,7 @@ def test_altered_values_zero_normals_and_degenerate_triangles(models_dir, tmp_pa
     report = check_document(load(broken), load(baked))
     lines = [f["line"] for f in report["findings"]]
     assert f"{prim.label}: 3 NORMAL rows are zero or NaN" in lines
+    assert f"{prim.label}: 1 POSITION rows are NaN or infinite" in lines
     assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area)" in lines
     assert any("differ from the baked outline normal" in line for line in lines)
     assert report["compared"][0]["differing"] >= 1

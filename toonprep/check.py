@@ -11,7 +11,8 @@ For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped tha
 * ``extract-edges``: its LINES meshes (``<mesh>_toonprep_edges``) are still there.
 * ``embed-ramp``: the material still names its ramp texture (``extras.toonprep.ramp.texture``), and it has an image.
 
-Health, every triangle primitive: zero or NaN NORMAL rows, degenerate triangles (a repeated index or zero area).
+Health, every triangle primitive: zero or NaN NORMAL rows, NaN or infinite positions, degenerate triangles (a
+repeated index or zero area).
 
 ``against`` (the file toonprep wrote) compares the outline-normal channel by position, so it works after welding,
 re-indexing, merging and quantization by another tool: every baked vertex (world space) is matched to the checked
@@ -219,7 +220,11 @@ def _health(prim: Primitive, findings: list[Finding]) -> None:
         if bad.any():
             findings.append(Finding("health", prim.label, f"{int(bad.sum())} NORMAL rows are zero or NaN"))
     triangles = prim.triangles
-    points = prim.positions.astype(np.float64)
+    points = prim.attribute("POSITION").astype(np.float64).reshape(prim.vertex_count, -1)
+    bad_points = int((~np.isfinite(points)).any(axis=1).sum())
+    if bad_points:
+        findings.append(Finding("health", prim.label, f"{bad_points} POSITION rows are NaN or infinite"))
+        points = np.nan_to_num(points, nan=0.0, posinf=0.0, neginf=0.0)
     repeated = (triangles[:, 0] == triangles[:, 1]) | (triangles[:, 1] == triangles[:, 2]) | (
         triangles[:, 0] == triangles[:, 2])
     area = np.linalg.norm(np.cross(points[triangles[:, 1]] - points[triangles[:, 0]],
@@ -245,7 +250,7 @@ def _world_channel(doc: Document, plan: Any) -> tuple[np.ndarray, np.ndarray, li
             missing.append(prim.label)
             continue
         world = by_mesh.get(prim.mesh_index, np.eye(4))
-        p = prim.positions.astype(np.float64) @ world[:3, :3].T + world[:3, 3]
+        p = np.nan_to_num(prim.attribute("POSITION").astype(np.float64)) @ world[:3, :3].T + world[:3, 3]
         d = decode_directions(prim.attribute(name), plan)
         if plan.space == "tangent":  # as a shader decodes it, so a changed NORMAL/TANGENT frame shows too
             if prim.normals is None or "TANGENT" not in prim.attributes:
