@@ -13,8 +13,8 @@ called (or a numba attribute such as ``signatures`` is asked for). At that momen
   helpers included) see real dispatchers, as numba requires. Callers holding the lazy object keep working: it
   forwards calls and attributes to the dispatcher.
 
-:func:`on_compile` registers a callback run once per process when numba really compiles a toonprep kernel (a cache
-miss: the first run after installing, or after an upgrade), so the command line can say why it is waiting.
+:func:`on_compile` sets a callback run once, the next time numba really compiles a toonprep kernel (a cache miss:
+the first run after installing, or after an upgrade), so the command line can say why it is waiting.
 Importing this module imports nothing but the standard library.
 """
 
@@ -33,7 +33,7 @@ SMALL = 200_000
 
 _pending: dict[str, list[LazyKernel]] = {}  # module name -> its kernels not yet decorated
 _lock = threading.RLock()
-_notice: list[Callable[[], None]] = []
+_notice: list[Callable[[], None]] = []  # at most one callback
 _listening = False
 
 
@@ -75,10 +75,11 @@ def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
     return lambda f: LazyKernel(f, options)
 
 
-def on_compile(callback: Callable[[], None]) -> None:
-    """Run ``callback()`` once, when numba first compiles (not loads from its cache) a toonprep kernel."""
+def on_compile(callback: Callable[[], None] | None) -> None:
+    """Run ``callback()`` once, the next time numba compiles (not loads from its cache) a toonprep kernel; it
+    replaces an earlier callback not yet run. ``None`` removes it."""
     with _lock:
-        _notice.append(callback)
+        _notice[:] = [] if callback is None else [callback]
 
 
 def _bind(module_name: str) -> None:

@@ -176,7 +176,8 @@ def _hash_groups(words):
                 gid = table[slot]
                 if gid < 0:
                     table[slot] = count
-                    representative[count] = words[i]
+                    for j in range(k):  # element by element: a row assignment costs numba 2 s more to compile
+                        representative[count, j] = words[i, j]
                     group[i] = count
                     count += 1
                     break
