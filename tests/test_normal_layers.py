@@ -339,3 +339,23 @@ def test_a_malformed_layer_is_one_error_line(tmp_path, capsys, entry):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("toonprep: error: "), err
     assert not out.exists()
+
+
+def test_an_edit_that_changes_nothing_still_starts_its_rerun_below_later_paint(tmp_path):
+    """Box.glb: every vertex is on a hard edge, so radial --keep-sharp changes nothing; a stroke then joins a
+    corner's normals, and the same edit again must not move them (it starts where it started, below the paint)."""
+    source = model("Box.glb")
+    edited, painted, rerun = (tmp_path / f"{n}.glb" for n in ("edited", "painted", "rerun"))
+    run("edit-normals", source, "-o", edited, "radial", "--keep-sharp")
+    assert normals(edited).tobytes() == normals(source).tobytes()
+    assert [layer.key for layer in layers(load(edited).primitives()[0])] == ["edit-normals"]
+
+    def strokes(session):
+        corner = tuple(session.positions[np.argmax(session.positions.sum(axis=1))])
+        return [Stroke(Brush("toward", 0.3, 1.0, (0.0, 1.0, 0.0)), (corner,))]
+
+    run("paint", edited, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", edited, strokes))
+    run("edit-normals", painted, "-o", rerun, "radial", "--keep-sharp")
+    assert (normals(painted) != normals(source)).any()
+    assert normals(rerun).tobytes() == normals(painted).tobytes()
+    check_valid((source, rerun))

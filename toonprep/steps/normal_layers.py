@@ -10,7 +10,8 @@ Entries written before layers had places (``{"accessor": i}`` alone) are ordered
 
 :func:`write_layer` makes new normals a layer's result:
 
-* a new key becomes the top layer, starting from the current NORMAL;
+* a new key becomes the top layer, starting from the current NORMAL (a layer that changes nothing is kept too, so
+  that its rerun starts below the edits made after it; it writes no accessor);
 * an existing key is recomputed from its own start (the caller's business) and every layer above it is *re-applied*
   in order by :func:`reapply`: what a later layer did is carried onto its new start instead of being lost;
 * ``None`` removes the layer (it changes nothing any more) and the layers above are re-applied to its start; the
@@ -105,15 +106,20 @@ def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
         if result is None:
             return
         place = stack[-1].place + 1 if stack else 0
-        prim.toonprep_extras()[key] = {"accessor": prim.attributes.get("NORMAL"), "layer": max(place, 0)}
-        prim.set_attribute("NORMAL", np.ascontiguousarray(result, dtype=np.float32))
+        start = prim.attributes.get("NORMAL")
+        prim.toonprep_extras()[key] = {"accessor": start, "layer": max(place, 0)}
+        result = np.ascontiguousarray(result, dtype=np.float32)
+        if result.tobytes() != read_normals(prim, start).tobytes():  # a layer that changes nothing writes nothing
+            prim.set_attribute("NORMAL", result)
         return
     entries = _entries(prim)
+    start = stack[index].start
     if result is None:
-        current, accessor = read_normals(prim, stack[index].start), stack[index].start
+        current, accessor = read_normals(prim, start), start
         del entries[key]
     else:
-        current, accessor = np.ascontiguousarray(result, dtype=np.float32), _UNWRITTEN
+        current = np.ascontiguousarray(result, dtype=np.float32)
+        accessor = start if current.tobytes() == read_normals(prim, start).tobytes() else _UNWRITTEN
     above = stack[index + 1 :]
     for j, upper in enumerate(above):
         if accessor == upper.start:

@@ -67,7 +67,8 @@ class Target:
     """One triangle primitive the step may change, in the working space (object or world).
 
     ``base`` (n,3) float32 is what the step starts from (object space; ``had_layer``: the instance's layer exists,
-    so ``base`` is where it started the first time); ``weight`` (n,) the final mix weight;
+    so ``base`` is where it started the first time); ``chosen``: the primitive filters select it now (else it is
+    here to lose its layer); ``weight`` (n,) the final mix weight;
     ``selected`` (n,) the selection before falloff; ``points``/``normals`` the positions and unit base normals in
     the working space; ``linear`` the 3x3 object-to-working matrix.
     """
@@ -75,6 +76,7 @@ class Target:
     primitive: Primitive
     base: np.ndarray
     had_layer: bool
+    chosen: bool
     weight: np.ndarray
     selected: np.ndarray
     groups: np.ndarray
@@ -158,7 +160,7 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
         points = positions.astype(np.float64) @ linear.T + world[:3, 3]
         targets.append(
             Target(
-                prim, base, had_layer, weight, selected > 0.0, groups, points, linear, sharp_kept
+                prim, base, had_layer, prim in chosen, weight, selected > 0.0, groups, points, linear, sharp_kept
             )
         )
     require(chosen, "the selection matches no triangle primitive with positions")
@@ -174,8 +176,9 @@ def finish(
     selection: Selection,
     options: dict[str, Any],
 ) -> list[dict[str, Any]]:
-    """Mix each proposal (working-space normals, found mask) into its base and make it the instance's layer (or
-    remove the layer where nothing is selected any more), record the step. Returns the per-primitive report rows."""
+    """Mix each proposal (working-space normals, found mask) into its base and make it the instance's layer on every
+    selected primitive (also where it changes nothing, so a rerun starts below later edits); remove the layer from
+    primitives no longer selected; record the step. Returns the per-primitive report rows."""
     key = layer_key(step, selection.id)
     rows = []
     for target, (proposal, found) in zip(targets, proposals, strict=True):
@@ -192,11 +195,14 @@ def finish(
             "beyond_max_distance": int(((target.weight > 0.0) & ~found).sum()),
             "sharp_kept": target.sharp_kept,
         }
-        if not active.any():
-            if target.had_layer:  # a previous run's edit: take the layer out
-                write_layer(prim, key, None)
-                _warn_if_outline_frame_changed(prim)
-                row["restored"] = True
+        if not target.chosen:  # a previous run's edit on a primitive no longer selected: take the layer out
+            write_layer(prim, key, None)
+            _warn_if_outline_frame_changed(prim)
+            row["restored"] = True
+            rows.append(row)
+            continue
+        if not active.any():  # selected, nothing to change: the layer is kept (or made) as it is
+            write_layer(prim, key, target.base)
             rows.append(row)
             continue
         new = target.to_object_normals(proposal).astype(np.float32)
