@@ -297,3 +297,10 @@ def test_shader_compile_errors_reach_the_console(site, tmp_path):
     result = browser.run(base + "index.html", [{"wait": "window.ready === true"}, {"eval": "T.broken()"}],
                          out_dir=tmp_path)
     assert any("Shader Error" in e or "shader" in e.lower() for e in result.console_errors), result.console
+
+
+def test_instanced_meshes_are_left_alone(site, tmp_path):
+    base, _ = site
+    result = browser.run(base + "index.html", [{"wait": "window.ready === true"},
+                                               {"eval": "T.instancedCheck()", "name": "counts"}], out_dir=tmp_path)
+    assert result.results["counts"] == {"hulls": 1, "toonMaterials": 1, "instancedMaterial": "MeshStandardMaterial"}

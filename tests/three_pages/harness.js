@@ -141,6 +141,16 @@ window.T = {
     const gl = renderer.getContext();
     return { programs: renderer.info.programs.length, calls: renderer.info.render.calls, error: gl.getError() };
   },
+  // An InstancedMesh beside a Mesh: { hulls, toonMaterials } (the instanced one gets neither).
+  instancedCheck() {
+    const group = new THREE.Group();
+    group.add(new THREE.Mesh(new THREE.BoxGeometry(), new THREE.MeshStandardMaterial()));
+    group.add(new THREE.InstancedMesh(new THREE.BoxGeometry(), new THREE.MeshStandardMaterial(), 3));
+    const toon = applyToonShading(group);
+    const outline = addOutlineHull(group, { source: 'normal' });
+    return { hulls: outline.hulls.length, toonMaterials: toon.materials.length,
+             instancedMaterial: group.children[1].material.type };
+  },
   // A deliberately broken shader: proves a compile error reaches the console (and so fails a test).
   broken() {
     const mesh = new THREE.Mesh(new THREE.BoxGeometry(), new THREE.ShaderMaterial({

@@ -304,6 +304,11 @@ function vec4Copy(attribute, w) {
   return out;
 }
 
+/** InstancedMesh and BatchedMesh (EXT_mesh_gpu_instancing) are left alone: these shaders draw one instance. */
+function instanced(object) {
+  return Boolean(object.isInstancedMesh || object.isBatchedMesh);
+}
+
 const HULL_GEOMETRIES = new WeakMap(); // source geometry -> Map(source key -> hull geometry)
 
 /**
@@ -357,7 +362,8 @@ function hullGeometry(geometry, source) {
 
 /**
  * Adds an inverted hull (front faces culled, pushed along the outline normal) to every Mesh and SkinnedMesh under
- * `object3d`: a child of each mesh sharing its skeleton, morph influences and attributes.
+ * `object3d` (not InstancedMesh or BatchedMesh): a child of each mesh sharing its skeleton, morph influences and
+ * attributes.
  *
  * options
  *   width    outline width: world units (default 0.01) or pixels with units 'pixels'
@@ -381,7 +387,7 @@ export function addOutlineHull(object3d, options = {}) {
   const viewport = new Vector4();
   const meshes = [];
   object3d.traverse((object) => {
-    if ((object.isMesh || object.isSkinnedMesh) && !object.userData.toonprepHull && object.geometry.attributes.position) {
+    if (object.isMesh && !object.userData.toonprepHull && !instanced(object) && object.geometry.attributes.position) {
       meshes.push(object);
     }
   });
@@ -586,7 +592,8 @@ const WHITE = new DataTexture(new Uint8Array([255, 255, 255, 255]), 1, 1, RGBAFo
 WHITE.needsUpdate = true;
 
 /**
- * Replaces the material of every Mesh under `object3d` (hulls excepted) by the toon surface of shaders/toon.frag:
+ * Replaces the material of every Mesh under `object3d` (hulls, InstancedMesh and BatchedMesh excepted) by the toon
+ * surface of shaders/toon.frag:
  * bands with the ambient floor (or a ramp), hard specular, Fresnel rim, base colour = colour factor * map * COLOR_0
  * (COLOR_0 is left out when it holds the outline normal, preset liltoon). Settings are TOON_DEFAULTS' keys;
  * colours sRGB except lightColor. Returns { materials, set(changes), dispose() } (dispose restores the materials).
@@ -645,7 +652,7 @@ export function applyToonShading(object3d, options = {}) {
     return material;
   };
   object3d.traverse((object) => {
-    if (!object.isMesh || object.userData.toonprepHull) return;
+    if (!object.isMesh || object.userData.toonprepHull || instanced(object)) return;
     replaced.set(object, object.material);
     object.material = Array.isArray(object.material)
       ? object.material.map((m) => toonOf(m, object.geometry))
