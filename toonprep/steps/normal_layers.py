@@ -70,12 +70,15 @@ def layers(prim: Primitive) -> list[Layer]:
     return sorted(found, key=lambda layer: (layer.place, layer.key))
 
 
-def start_normals(prim: Primitive, key: str) -> tuple[np.ndarray, bool]:
-    """``(normals (n,3) float32, whether the layer exists)``: what layer ``key`` starts from: its recorded start, or
-    for a new layer the current NORMAL (the angle-weighted vertex normals where there is none)."""
-    layer = next((layer for layer in layers(prim) if layer.key == key), None)
-    accessor = layer.start if layer is not None else prim.attributes.get("NORMAL")
-    return read_normals(prim, accessor), layer is not None
+def find_layer(prim: Primitive, key: str) -> Layer | None:
+    """Layer ``key`` of the primitive, or None."""
+    return next((layer for layer in layers(prim) if layer.key == key), None)
+
+
+def start_normals(prim: Primitive, layer: Layer | None) -> np.ndarray:
+    """What a layer starts from, (n,3) float32: its recorded start, or for a new layer (None) the current NORMAL
+    (the angle-weighted vertex normals where there is none)."""
+    return read_normals(prim, layer.start if layer is not None else prim.attributes.get("NORMAL"))
 
 
 def read_normals(prim: Primitive, accessor: int | None) -> np.ndarray:

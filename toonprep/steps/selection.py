@@ -25,7 +25,7 @@ from toonprep.errors import require
 from toonprep.geometry.normal_edits import MIX_MODES, border_falloff, keep_sharp, mix_normals, smooth_groups
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
-from toonprep.steps.normal_layers import layer_key, start_normals, unit_rows, write_layer
+from toonprep.steps.normal_layers import find_layer, layer_key, start_normals, unit_rows, write_layer
 
 SPACES = ("object", "world")
 
@@ -130,9 +130,10 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
     key = layer_key(step, selection.id)
     targets = []
     for prim in candidates:
-        base, had_layer = start_normals(prim, key)
-        if prim not in chosen and not had_layer:
+        layer = find_layer(prim, key)
+        if prim not in chosen and layer is None:
             continue
+        base = start_normals(prim, layer)
         selected = np.zeros(prim.vertex_count)
         if prim in chosen:
             selected = masks.values(prim) if masks else np.ones(prim.vertex_count)
@@ -158,11 +159,8 @@ def prepare(doc: Document, step: str, selection: Selection, space: str) -> list[
         linear = np.asarray(world[:3, :3], dtype=np.float64)
         require(abs(np.linalg.det(linear)) > 1e-12, f"{prim.label} has a singular world transform")
         points = positions.astype(np.float64) @ linear.T + world[:3, 3]
-        targets.append(
-            Target(
-                prim, base, had_layer, prim in chosen, weight, selected > 0.0, groups, points, linear, sharp_kept
-            )
-        )
+        targets.append(Target(prim, base, layer is not None, prim in chosen, weight, selected > 0.0, groups, points,
+                              linear, sharp_kept))
     require(chosen, "the selection matches no triangle primitive with positions")
     require(masks is None or masked, f"no selected primitive has the mask source {selection.mask!r}")
     return targets
