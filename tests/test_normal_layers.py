@@ -359,3 +359,25 @@ def test_an_edit_that_changes_nothing_still_starts_its_rerun_below_later_paint(t
     assert (normals(painted) != normals(source)).any()
     assert normals(rerun).tobytes() == normals(painted).tobytes()
     check_valid((source, rerun))
+
+
+def test_named_transfers_stack_on_the_command_line(tmp_path):
+    source = model("LeePerrySmith.glb")
+    doc = load(source)
+    prim = doc.primitives()[0]
+    head = (prim.positions[:, 1] > 0.6).astype(np.float32)
+    prim.set_attribute("_MASK", head)
+    start = tmp_path / "start.glb"
+    doc.save(start)
+    face, body, again = (tmp_path / f"{n}.glb" for n in ("face", "body", "again"))
+    mask = ["--mask", "_MASK", "--mask-threshold", "0.5"]
+    run("transfer-normals", start, "-o", face, "--proxy", "ellipsoid", *mask, "--as", "face")
+    run("transfer-normals", face, "-o", body, "--proxy", "smoothed:20", *mask, "--mask-invert", "--as", "body")
+    run("transfer-normals", body, "-o", again, "--proxy", "sphere", *mask, "--as", "face")
+    b, c = normals(body), normals(again)
+    inside = head > 0.0
+    assert c[~inside].tobytes() == b[~inside].tobytes()  # "body" is outside the face mask: kept bit for bit
+    assert (c[inside] != b[inside]).any(axis=1).mean() > 0.9  # "face" is the sphere now
+    steps = [(s["name"], s.get("id"), s["options"]["proxy"]) for s in load(again).recorded_steps()]
+    assert steps == [("transfer-normals", "body", "smoothed:20"), ("transfer-normals", "face", "sphere")]
+    check_valid((source, again))
