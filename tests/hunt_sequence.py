@@ -173,6 +173,7 @@ class Session:
         self.normal_edited = False  # a normal step or a normal brush changed NORMAL
         self.widths: set[str] = set()  # COLOR channels whose alpha holds a width toonprep knows (painted, baked)
         self.overwritten: set[str] = set()  # input channels a bake replaced with overwrite, until it moves away
+        self.kept_alpha: list[tuple[tuple[int, int], str, float]] = []  # (primitive, COLOR_n, quantum) this step
         self.previous = self._snapshot("start")
 
     # -------------------------------------------------------------------------------------------- running
@@ -209,6 +210,16 @@ class Session:
             self.problems.append(f"{where}: vs the step before: {line}")
         if action["step"] in NORMAL_STEPS:
             self._check_rerun(where, action, old, new, runs_before, stale_before)
+        for (m, p), channel, quantum in self.kept_alpha:
+            before_alpha = oracle.primitive_content(old, m, p)["attributes"].get(channel)
+            after_alpha = oracle.primitive_content(new, m, p)["attributes"].get(channel)
+            if before_alpha is None or before_alpha.shape[1] < 4:
+                continue
+            error = np.abs(before_alpha[:, 3] - after_alpha[:, 3]).max() if after_alpha is not None else np.inf
+            if not error <= quantum:
+                self.problems.append(f"{where}: mesh {m} primitive {p}: {channel} alpha (a width painted or baked "
+                                     f"before) changed by up to {error:.4g} (the encoding allows {quantum:.4g})")
+        self.kept_alpha = []
         if action["step"] == "save":
             self._check_save(where, action, after)
         self.previous = after
@@ -274,9 +285,10 @@ class Session:
 
     def _bake_allowance(self, options: dict[str, Any] | None, before: Path) -> oracle.Allowance:
         """What a bake (``options``; None: ``remove``) may change. It writes its channel (an alpha holding a width
-        toonprep knows stays unless ``width`` is given), fills lower sets and the next free set, generates TANGENT
-        and (where there is none, and no normal edit since) NORMAL, and takes back what the previous bake wrote;
-        a channel of the input changes only with ``overwrite`` (checked against the input)."""
+        toonprep knows stays, to the encoding's precision, unless ``width`` is given: see ``kept_alpha``), fills
+        lower sets and the next free set, generates TANGENT and (where there is none, and no normal edit since)
+        NORMAL, and takes back what the previous bake wrote; a channel of the input changes only with
+        ``overwrite`` (checked against the input)."""
         kind, channel = bake_channel(options) if options is not None else ("none", "")
         old = oracle.read_asset(before)
         step = oracle.Allowance()
@@ -288,8 +300,9 @@ class Session:
                 attributes = prim.get("attributes", {})
                 had = meshes[m]["primitives"][p]["attributes"] if m < len(meshes) else {}
                 if channel:
-                    keep_alpha = kind == "color" and channel in self.widths and options.get("width") is None
-                    step.allow(channel, {0, 1, 2} if keep_alpha else None, primitive=key)
+                    step.allow(channel, primitive=key)
+                    if kind == "color" and channel in self.widths and options.get("width") is None:
+                        self.kept_alpha.append((key, channel, _quantum(options)))
                 if ("NORMAL" not in attributes and options is not None) or (
                         "NORMAL" not in had and not self.normal_edited):
                     step.allow("NORMAL", primitive=key)
@@ -384,6 +397,13 @@ class Session:
 
     def cleanup(self) -> None:
         shutil.rmtree(self.workdir, ignore_errors=True)
+
+
+def _quantum(options: dict[str, Any]) -> float:
+    """Half a step of the COLOR encoding a bake writes (a kept alpha is re-encoded in it), plus float32 slack."""
+    encoding = options.get("encoding") or ("unorm8" if options.get("preset") == "liltoon" or
+                                           options.get("target", "").startswith("color") else "float")
+    return {"unorm8": 0.5 / 255, "unorm16": 0.5 / 65535}.get(encoding, 0.0) + 1e-7
 
 
 def _normals_changed(old: oracle.Asset, new: oracle.Asset) -> bool:

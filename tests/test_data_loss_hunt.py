@@ -50,8 +50,6 @@ KNOWN_OPEN: dict[str, str] = {
     r"\(\{\"step\":\"remove-bake\"\}\): vs the step before: .*NORMAL is gone":
         "test_removing_the_bake_keeps_a_normal_edit_made_after_it",
     r"MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY": "test_bake_moved_away_keeps_colour_sets_contiguous",
-    r"\"keep_sharp\":true.*re-running edit-normals with the same options changed NORMAL .*in between: \[.*paint":
-        "test_rerun_of_a_no_op_keep_sharp_edit_after_paint_keeps_the_paint",
 }
 
 pytestmark = pytest.mark.skipif(
@@ -284,3 +282,64 @@ def teardown_module() -> None:
           f"({STATS['refused']} refused), {len(STATS['models'])} models", file=sys.stderr)
     if not CORPUS and MODEL_PATHS:
         shutil.rmtree(MODEL_PATHS[0].parent, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------------- the oracle can fail
+def _damaged(asset, kind: str):
+    """A copy of ``asset`` with one kind of damage the oracle must report (returns the copy and the words)."""
+    import copy as _copy
+
+    import numpy as np
+
+    gltf = _copy.deepcopy(asset.json)
+    buffers = list(asset.buffers)
+    prim = gltf["meshes"][0]["primitives"][0]
+    if kind == "attribute value":
+        accessor = gltf["accessors"][prim["attributes"]["NORMAL"]]
+        view = gltf["bufferViews"][accessor["bufferView"]]
+        at = view.get("byteOffset", 0) + accessor.get("byteOffset", 0) + 4 * 3 * 5  # vertex 5, x
+        data = bytearray(buffers[view["buffer"]])
+        data[at : at + 4] = np.float32(np.frombuffer(bytes(data[at : at + 4]), "<f4")[0] + 0.5).tobytes()
+        buffers[view["buffer"]] = bytes(data)
+        return gltf, buffers, "NORMAL changed"
+    if kind == "attribute lost":
+        del prim["attributes"]["TEXCOORD_0"]
+        return gltf, buffers, "TEXCOORD_0 is gone"
+    if kind == "indices":
+        accessor = gltf["accessors"][prim["indices"]]
+        gltf["accessors"][prim["indices"]] = dict(accessor, count=accessor["count"] - 3)  # one triangle less
+        return gltf, buffers, "indices changed"
+    if kind == "material":
+        gltf["materials"][0].setdefault("pbrMetallicRoughness", {})["metallicFactor"] = 0.5
+        return gltf, buffers, "material 0 changed"
+    if kind == "node extras":
+        gltf["nodes"][0]["extras"] = {"studio": "kept"}
+        return gltf, buffers, "node 0 changed"
+    if kind == "morph target":
+        del prim["targets"][0]["POSITION"]
+        return gltf, buffers, "morph target 0 lost POSITION"
+    if kind == "animation":
+        gltf["animations"][0]["samplers"][0]["interpolation"] = "STEP"
+        return gltf, buffers, "interpolation changed"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize(("name", "kind"), [
+    ("BoxTextured.glb", "attribute value"), ("BoxTextured.glb", "attribute lost"), ("Duck.glb", "indices"),
+    ("Duck.glb", "material"), ("Fox.glb", "node extras"), ("AnimatedMorphCube.glb", "morph target"),
+    ("BoxAnimated.glb", "animation"), ("DamagedHelmet.glb", "attribute value"),
+])
+def test_the_oracle_reports_damage(models_dir, name, kind):
+    """The hunt's oracle is only worth something if it fails: each damage to a toonprep output is reported, and
+    the untouched output compares clean."""
+    import hunt_oracle
+
+    source = hunt_oracle.read_asset(models_dir / name)
+    assert hunt_oracle.compare(source, source) == []
+    gltf, buffers, words = _damaged(source, kind)
+    found = hunt_oracle.compare(source, hunt_oracle.Asset(source.path, gltf, buffers))
+    assert any(words in line for line in found), found
+    allowed = hunt_oracle.Allowance()
+    allowed.allow("NORMAL")
+    if kind == "attribute value":  # an allowance lets exactly that channel change
+        assert hunt_oracle.compare(source, hunt_oracle.Asset(source.path, gltf, buffers), allowed) == []

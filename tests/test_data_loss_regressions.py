@@ -84,12 +84,10 @@ def test_bake_moved_away_keeps_colour_sets_contiguous(tmp_path, away):
     check(model("Box.glb"), tmp_path, [{"step": "bake-outline-normals", "options": {"target": "color:0"}}, paint, away])
 
 
-@pytest.mark.xfail(strict=True, reason="hunt finding: an edit that changed nothing keeps no layer, so its rerun "
-                                       "stacks on later paint")
 def test_rerun_of_a_no_op_keep_sharp_edit_after_paint_keeps_the_paint(tmp_path):
     """edit-normals radial --keep-sharp on Box.glb (every vertex is on a hard edge: nothing changes, no layer is
-    written) -> a toward stroke joins one corner's three normals -> the same edit again: it now moves that corner
-    (a rerun must start where the first run started, below the paint)."""
+    written) -> a toward stroke joins one corner's three normals -> the same edit again: it moved that corner
+    (a rerun must start where the first run started, below the paint). Found by the hunt, fixed in 5c3b05c."""
     edit = {"step": "edit-normals", "options": {"operation": "radial", "keep_sharp": True}}
     paint = {"step": "paint", "strokes": [{"brush": "toward", "at": [0.13], "radius": 4.0, "strength": 1.0,
                                            "direction": [0.0, 1.0, 0.0]}]}
