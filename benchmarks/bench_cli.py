@@ -4,7 +4,8 @@ Rows (issue 13): ``bake-outline-normals`` on the demo robot (toonprep.demo, smal
 fully split sphere (meshes.py, 3,932,160 vertices), the first command on an empty kernel cache (both assets), and
 ``preview`` of the split sphere at 1024x1024 with 4x MSAA (whole process; bench_preview.py times single frames).
 
-Each run is a fresh ``python -m cli`` process; the table gives the median over ``--runs`` of wall time, CPU time
+Each run is a fresh Python process running that checkout's ``cli.main`` (``python -m cli`` would run the installed
+``toonprep_cli`` package, whichever checkout that is); the table gives the median over ``--runs`` of wall time, CPU time
 (user + system of the process, steadier than wall time on a shared machine) and peak resident memory (ru_maxrss).
 Python's bytecode cache is on (a temporary PYTHONPYCACHEPREFIX, whatever PYTHONDONTWRITEBYTECODE says), as after
 a ``pip install``, and warm rows get one untimed run first. "Cold" rows run each time with an empty
@@ -34,6 +35,8 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
 
 ROWS = ("robot", "sphere", "cold-robot", "cold-sphere", "preview")
+#: What each timed process runs: the tree's own command line (the tree comes first on PYTHONPATH).
+RUN_CLI = "import sys; from cli.main import main; sys.exit(main(sys.argv[1:]))"
 
 
 @dataclass
@@ -65,10 +68,10 @@ def make_assets(folder: Path) -> None:
 
 
 def run_once(tree: Path, argv: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, float]:
-    """(wall s, CPU s, peak RSS MiB) of one ``python -m cli ARGV`` process importing toonprep from ``tree``."""
+    """(wall s, CPU s, peak RSS MiB) of one process running ``toonprep ARGV`` from ``tree``."""
     env = {**env, "PYTHONPATH": str(tree)}
     start = time.perf_counter()
-    process = subprocess.Popen([sys.executable, "-m", "cli", *argv], env=env, cwd=cwd,
+    process = subprocess.Popen([sys.executable, "-c", RUN_CLI, *argv], env=env, cwd=cwd,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(process.pid, 0)
     wall = time.perf_counter() - start
@@ -116,11 +119,13 @@ def main() -> None:
     base_env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "NUMBA_CACHE_DIR")}
     base_env["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
     caches = {tree: work / f"cache{i}" for i, tree in enumerate(trees)}  # warm kernel cache, one per tree
-    for tree in trees:  # the process must import this tree's toonprep, not an installed one
-        found = subprocess.run([sys.executable, "-c", "import cli, toonprep; print(toonprep.__file__)"],
-                               env={**base_env, "PYTHONPATH": str(tree)}, cwd=work, capture_output=True, text=True)
-        if not found.stdout.strip().startswith(str(tree)):
-            raise SystemExit(f"{tree}: python -m cli imports toonprep from {found.stdout.strip() or found.stderr}")
+    for tree in trees:  # the process must import this tree's toonprep and command line, not an installed one
+        found = subprocess.run(
+            [sys.executable, "-c", "import cli.main, toonprep.steps; print(cli.main.__file__, toonprep.__file__)"],
+            env={**base_env, "PYTHONPATH": str(tree)}, cwd=work, capture_output=True, text=True)
+        files = found.stdout.split()
+        if len(files) != 2 or not all(f.startswith(str(tree)) for f in files):
+            raise SystemExit(f"{tree}: the command line imports {found.stdout.strip() or found.stderr}")
     print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}; median of {args.runs} runs; "
           f"trees: {', '.join(map(str, trees))}", flush=True)
     for key in wanted:
