@@ -97,7 +97,12 @@ def paint_key(prim: Primitive) -> str:
     if stack and stack[-1].key.partition(":")[0] == PAINT:
         return stack[-1].key
     used = {layer.key for layer in stack}
-    return next(key for n in range(1, len(stack) + 2) if (key := PAINT if n == 1 else f"{PAINT}:{n}") not in used)
+    if PAINT not in used:
+        return PAINT
+    n = 2
+    while f"{PAINT}:{n}" in used:
+        n += 1
+    return f"{PAINT}:{n}"
 
 
 def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
