@@ -17,7 +17,7 @@ from toonprep.geometry.shapes import split_box
 from toonprep.geometry.tangents import basis_tangents
 from toonprep.gltf import load
 from toonprep.gltf.build import add_mesh, new_document
-from toonprep.preview.paint import Brush, PaintSession, Stroke
+from toonprep.paint import Brush, PaintSession, Stroke
 from toonprep.steps.bake_outline_normals import Options, apply, remove
 from toonprep_cli.main import main
 

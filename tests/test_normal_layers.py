@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from toonprep.gltf import load
 from toonprep.gltf.build import add_mesh, new_document
-from toonprep.preview.paint import Brush, PaintSession, Stroke, save_strokes
+from toonprep.paint import Brush, PaintSession, Stroke, save_strokes
 from toonprep.steps import edit_normals, transfer_normals
 from toonprep.steps.normal_layers import layers, reapply
 from toonprep_cli.main import main

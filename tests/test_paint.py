@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from toonprep.errors import ToonprepError
 from toonprep.gltf import load
 from toonprep.gltf.build import add_material, add_mesh, new_document
-from toonprep.preview.paint import (
+from toonprep.paint import (
     Brush,
     PaintSession,
     Stroke,
@@ -438,7 +438,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, arg
 
 def _vtk_offscreen_or_skip() -> None:
     """Skip (fail under TOONPREP_REQUIRE_GL=1) when VTK cannot render offscreen: probed with plain pyvista."""
-    from toonprep.preview.paint import has_display
+    from toonprep.paint import has_display
 
     problem = None
     try:
@@ -461,7 +461,7 @@ def _vtk_offscreen_or_skip() -> None:
 
 
 def _viewer_or_skip(session, brush, **kw):
-    from toonprep.preview.paint import PaintViewer
+    from toonprep.paint import PaintViewer
 
     _vtk_offscreen_or_skip()
     viewer = PaintViewer(session, brush, off_screen=True, size=(320, 240), **kw)
@@ -565,7 +565,7 @@ def test_corpus_models_paint_validate_and_keep_everything_else(tmp_path):
 
 
 def test_cli_window_session_saves_records_and_replays(tmp_path, monkeypatch):
-    from toonprep.preview import paint
+    from toonprep import paint
 
     path = tmp_path / "in.glb"
     sphere_document(**trs_node()).save(path)

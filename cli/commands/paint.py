@@ -77,7 +77,7 @@ def _direction(text: str, light: tuple[float, ...] | None) -> tuple[str, tuple[f
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.errors import ToonprepError, require
-    from toonprep.preview import paint
+    from toonprep import paint
 
     from ..common import load_document, output_path, parse_floats, save_document
 

@@ -67,7 +67,7 @@ from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals,
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
-from toonprep.preview.paint import PAINT_MASKS
+from toonprep.paint import PAINT_MASKS
 
 NAME = "bake-outline-normals"
 RECORD = "outline_normals"
