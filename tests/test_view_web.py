@@ -26,14 +26,15 @@ CLI = [sys.executable, "-m", "toonprep_cli.main", "view"]
 
 
 def shapes(path: Path, baked: bool = True) -> Path:
-    """A hard-edged box and prism (split normals), baked with bake-outline-normals unless ``baked`` is False."""
+    """A hard-edged box and prism (split normals) away from the origin (the page centres it), baked with
+    bake-outline-normals unless ``baked`` is False."""
     doc = new_document("view tests")
     material = add_material(doc, "Clay", (0.8, 0.45, 0.3, 1.0))
     p, n, _, t = split_box((1.0, 0.8, 0.8))
-    add_mesh(doc, "Box", {"POSITION": p, "NORMAL": n}, t, material=material, translation=(-0.7, 0, 0))
+    add_mesh(doc, "Box", {"POSITION": p, "NORMAL": n}, t, material=material, translation=(4.3, 3, 0))
     positions, triangles = closed_cylinder(0.45, 1.0, segments=6)
     p, n, _, t = split_flat(positions, triangles)
-    add_mesh(doc, "Prism", {"POSITION": p, "NORMAL": n}, t, material=material, translation=(0.7, -0.5, 0))
+    add_mesh(doc, "Prism", {"POSITION": p, "NORMAL": n}, t, material=material, translation=(5.7, 2.5, 0))
     if baked:
         step_module("bake-outline-normals").apply(doc, options_from_dict("bake-outline-normals", {}))
     doc.save(path)
@@ -129,6 +130,9 @@ def test_served_page_controls_change_the_picture(tmp_path):
     img = {k.removesuffix(".png"): browser.load_png(v) for k, v in result.screenshots.items()}
     base = img["default"]
     assert (np.abs(base.astype(int) - 255).max(axis=-1) > 30).mean() > 0.05, "the model is not in the picture"
+    ys, xs = np.nonzero(np.any(base != 255, axis=-1))
+    h, w = base.shape[:2]
+    assert abs(xs.mean() - w / 2) < 0.1 * w and abs(ys.mean() - h / 2) < 0.1 * h, "the model is not centred"
     assert changed(img["again"], base) == 0  # back to the same settings: the same picture
     for name in ("bands", "ambient", "wide", "normal", "rim", "light", "world", "orbit", "compare"):
         assert changed(img[name], base) > 0.002, name
@@ -157,7 +161,8 @@ def test_animation_and_morph_controls(tmp_path):
                {"eval": "document.getElementById('time').max", "name": "duration"},
                {"fill": "#time", "value": 0}, {"fill": "#play", "value": True}, {"sleep_ms": 600},
                {"eval": "Number(document.getElementById('time').value)", "name": "played"},
-               {"fill": "#play", "value": False}]),
+               {"fill": "#play", "value": False},
+               *shot("bind-again", {"fill": "#animation", "value": ""})]),
         (cube, [*shot("rest"),
                 {"eval": "[...document.querySelectorAll('#morphs input')].map((i) => i.dataset.morph)",
                  "name": "morphs"},
@@ -175,6 +180,7 @@ def test_animation_and_morph_controls(tmp_path):
         results.update(result.results)
     assert changed(shots["run"], shots["bind"]) > 0.005
     assert changed(shots["run2"], shots["run"]) > 0.005
+    assert changed(shots["bind-again"], shots["bind"]) == 0  # back to the file's node transforms
     assert abs(float(results["duration"]) - 1.1583) < 0.01
     assert 0.05 < results["played"] < 1.1583  # play advanced the scrubber from 0
     assert len(results["morphs"]) == 2, results["morphs"]

@@ -55,7 +55,9 @@ window.T = {
       source: opts.source || 'auto',
     });
     const mixer = new THREE.AnimationMixer(root);
-    state = { root, gltf, toon, outline, mixer };
+    const rest = [];  // the file's node transforms: the pose without an animation (as the previewer draws it)
+    root.traverse((o) => rest.push([o, o.position.clone(), o.quaternion.clone(), o.scale.clone()]));
+    state = { root, gltf, toon, outline, mixer, rest };
     this.pose({});
     this.frame(opts.view || {});
     return {
@@ -70,13 +72,14 @@ window.T = {
   pose({ animation = null, time = 0, morph = null }) {
     const { mixer, gltf, root } = state;
     mixer.stopAllAction();
+    for (const [o, position, quaternion, scale] of state.rest) {
+      o.position.copy(position); o.quaternion.copy(quaternion); o.scale.copy(scale);
+    }
     if (animation !== null) {
       const clip = typeof animation === 'number' ? gltf.animations[animation] : THREE.AnimationClip.findByName(gltf.animations, animation);
       const action = mixer.clipAction(clip);
       action.play();
       mixer.setTime(time);
-    } else {
-      root.traverse((o) => { if (o.isSkinnedMesh) o.skeleton.pose(); });
     }
     if (morph) {
       for (const mesh of meshesOf(root)) {

@@ -81,6 +81,7 @@ function pose(s) {
     if (clip) {
       if (model.clip !== clip) {
         model.mixer.stopAllAction();
+        restPose(model); // what the new clip does not animate stays as the file has it
         model.mixer.clipAction(clip).play();
         model.clip = clip;
       }
@@ -88,7 +89,7 @@ function pose(s) {
     } else {
       model.mixer.stopAllAction();
       model.clip = null;
-      model.root.traverse((o) => { if (o.isSkinnedMesh) o.skeleton.pose(); });
+      restPose(model);
     }
     model.root.traverse((o) => {
       if (!o.morphTargetDictionary || o.userData.toonprepHull) return;
@@ -96,6 +97,21 @@ function pose(s) {
         if (name in s.morphs && !(clip && clipMovesMorphs(clip))) o.morphTargetInfluences[index] = s.morphs[name];
       }
     });
+  }
+}
+
+/** The node transforms as the file has them (what glTF viewers show without an animation). */
+function snapshotPose(root) {
+  const rest = [];
+  root.traverse((o) => rest.push([o, o.position.clone(), o.quaternion.clone(), o.scale.clone()]));
+  return rest;
+}
+
+function restPose(model) {
+  for (const [o, position, quaternion, scale] of model.rest) {
+    o.position.copy(position);
+    o.quaternion.copy(quaternion);
+    o.scale.copy(scale);
   }
 }
 
@@ -138,14 +154,19 @@ async function addModel(source, name) {
   loader.register((parser) => new ToonprepLoaderPlugin(parser));
   const gltf = typeof source === 'string' ? await loader.loadAsync(source) : await loader.parseAsync(source, '');
   const root = gltf.scene;
+  // holder (placed by layout) -> pivot (centres the model's bounds on the holder) -> the file's scene, whose node
+  // transforms the rest pose restores.
   const holder = new THREE.Group();
-  holder.add(root);
+  const pivot = new THREE.Group();
+  holder.add(pivot);
+  pivot.add(root);
+  const rest = snapshotPose(root);
   root.updateMatrixWorld(true); // bones' world matrices, for the skinned bounds below
   const sphere = new THREE.Box3().setFromObject(root, true).getBoundingSphere(new THREE.Sphere());
   const radius = sphere.radius > 0 ? sphere.radius : 1;
-  root.position.sub(sphere.center);
+  pivot.position.copy(sphere.center).negate();
   const s = settings();
-  const model = { name, holder, root, gltf, radius, mixer: new THREE.AnimationMixer(root), clip: null };
+  const model = { name, holder, root, gltf, radius, rest, mixer: new THREE.AnimationMixer(root), clip: null };
   model.toon = applyToonShading(root, s.toon);
   model.outline = addOutlineHull(root, outlineOptions(model, s));
   const baked = model.outline.sources.filter((src) => src.channel).length;
