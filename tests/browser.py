@@ -23,6 +23,8 @@ API::
         ], out_dir=tmp_path, viewport=(640, 480))
         result.results["stats"]; result.screenshots["a.png"]  # -> Path
         result.console_errors  # console.error messages and uncaught page errors
+        result.console_warnings; result.console  # warnings; every message as {"type", "text"}
+        result.failed; result.blocked  # requests that failed (HTTP >= 400, network); outside requests aborted
         load_png(result.screenshots["a.png"])                   # -> (H, W, 3) uint8 array
 
 ``run`` fails the test when the job itself fails (a timeout, a missing selector, a throwing ``eval``), with the

@@ -251,3 +251,24 @@ def test_missing_three_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(server, "__file__", str(tmp_path / "a" / "b" / "server.py"))
     with pytest.raises(ToonprepError, match="three.js not found: run 'npm install three'"):
         server.find_three()
+
+
+@pytest.mark.parametrize("name", ["MorphPrimitivesTest/MorphPrimitivesTest.gltf", "SuzanneDraco.glb"])
+def test_external_files_and_compression_need_nothing_in_the_page(tmp_path, name):
+    """A .gltf with a separate .bin and texture, and a Draco-compressed GLB: the page gets one plain GLB."""
+    browser.require()
+    source = MODELS / name
+    if not source.is_file():
+        pytest.skip(f"real model corpus not found at {MODELS}")
+    viewer = Viewer(source)
+    try:
+        result = browser.run(viewer.url, [{"wait": "window.viewer && window.viewer.ready === true"},
+                                          {"eval": "viewer.status", "name": "status"}, *shot("model")],
+                             out_dir=tmp_path, viewport=VIEWPORT)
+    finally:
+        assert viewer.stop() == 0
+    assert result.console_errors == [] and not result.failed, (result.console_errors, result.failed)
+    meshes = {"MorphPrimitivesTest/MorphPrimitivesTest.gltf": 2, "SuzanneDraco.glb": 1}[name]
+    assert result.results["status"].startswith(f"{Path(name).name}: {meshes} mesh(es)"), result.results["status"]
+    image = browser.load_png(result.screenshots["model.png"])
+    assert np.mean(np.any(image != 255, axis=-1)) > 0.02
