@@ -79,17 +79,17 @@ def assert_within_bounds(plain, packed, settings: Compression, draco: bool = Fal
         assert sorted(pa.attributes) == sorted(pb.attributes), pa.label
         # Draco gives a primitive that uses part of a shared vertex buffer only its own vertices: compare corners
         ia, ib = _corners(pa), _corners(pb)
-        if pa.vertex_count == pb.vertex_count:
-            np.testing.assert_array_equal(ia, ib)
-        else:
-            assert draco and pb.vertex_count < pa.vertex_count and len(ia) == len(ib)
-        same = np.zeros(pb.vertex_count, np.int64)
-        same[ib] = ia  # vertex of packed -> vertex of plain
-        np.testing.assert_array_equal(same[ib], ia)
+        if not np.array_equal(ia, ib):  # Draco gives a primitive only the vertices it uses, or reorders it
+            assert draco and len(ia) == len(ib), pa.label
+            if pa.target_count == 0 and "adjacency" not in pa.json.get("extras", {}).get("toonprep", {}):
+                ia, ib = _matched_corners(pa, pb, settings)  # else the order is kept: corners correspond
         extras_a = pa.json.get("extras", {}).get("toonprep", {})
         extras_b = pb.json.get("extras", {}).get("toonprep", {})
         assert sorted(extras_a) == sorted(extras_b)
-        if "adjacency" in extras_a:
+        if "adjacency" in extras_a:  # order kept (at most the unused vertices dropped): a vertex -> vertex map
+            same = np.zeros(pb.vertex_count, np.int64)
+            same[ib] = ia
+            np.testing.assert_array_equal(same[ib], ia)
             np.testing.assert_array_equal(plain.read_accessor(extras_a["adjacency"]["accessor"]),
                                           same[packed.read_accessor(extras_b["adjacency"]["accessor"])])
         for name in pa.attributes:
@@ -99,6 +99,39 @@ def assert_within_bounds(plain, packed, settings: Compression, draco: bool = Fal
             for name in pa.json["targets"][t]:
                 a, b = pa.target_attribute(t, name), pb.target_attribute(t, name)
                 _assert_close("target", a[ia], b[ib], settings, draco, pa)
+
+
+def _matched_corners(pa, pb, settings):
+    """Corners of ``pb`` (reordered by Draco) paired with those of ``pa``: every packed triangle is one plain triangle
+    (one to one, same winding, any rotation) whose corners lie within the POSITION bound and whose other attributes,
+    NORMAL aside, are equal."""
+    from scipy.spatial import cKDTree
+
+    ta, tb = pa.triangles, pb.triangles
+    xa, xb = pa.positions.astype(np.float64), pb.positions.astype(np.float64)
+    names = sorted(n for n in pa.attributes if n not in ("POSITION", "NORMAL"))
+    rows = [np.concatenate([p.attribute(n).reshape(p.vertex_count, -1).astype(np.float64) for n in names], axis=1)
+            if names else np.zeros((p.vertex_count, 0)) for p in (pa, pb)]
+    _, ids = np.unique(np.concatenate(rows), axis=0, return_inverse=True)
+    ids_a, ids_b = ids.reshape(-1)[: pa.vertex_count], ids.reshape(-1)[pa.vertex_count:]
+    bound = (xa.max(0) - xa.min(0)).max() / 2**settings.position_bits * 1.01
+    k = min(8, len(ta))
+    _, near = cKDTree(xa[ta].mean(axis=1)).query(xb[tb].mean(axis=1), k=k)
+    near = near.reshape(len(tb), k)
+    best = np.full(len(tb), -1)
+    rotation = np.zeros(len(tb), int)
+    for r in range(3):  # packed corner j against plain corner (j + r) % 3
+        turned = ta[near][:, :, (np.arange(3) + r) % 3]  # (m, k, 3)
+        close = np.abs(xa[turned] - xb[tb][:, None]).max(axis=(2, 3)) <= bound
+        same = (ids_a[turned] == ids_b[tb][:, None]).all(axis=2)
+        good = close & same
+        first = np.where(good.any(axis=1) & (best < 0), good.argmax(axis=1), -1)
+        rotation = np.where(first >= 0, r, rotation)
+        best = np.where(first >= 0, near[np.arange(len(tb)), np.maximum(first, 0)], best)
+    assert (best >= 0).all(), f"{pb.label}: {(best < 0).sum()} triangles match no plain triangle"
+    assert len(np.unique(best)) == len(best), f"{pb.label}: two triangles matched one"
+    plain = np.stack([ta[best][np.arange(len(tb)), (j + rotation) % 3] for j in range(3)], axis=1)
+    return plain.reshape(-1), tb.reshape(-1)
 
 
 def _corners(prim):
@@ -352,3 +385,26 @@ def test_zero_normals_are_kept_not_invented(models_dir, tmp_path):
     got = load(out).primitives()[0].normals
     np.testing.assert_array_equal(got[:4], 0.0)
     assert np.abs(got - normals).max() <= float_bound(16)
+
+
+@pytest.mark.parametrize("method", ["meshopt", "draco"])
+def test_replaced_channel_kept_in_extras_comes_back_from_a_compressed_file(models_dir, tmp_path, method):
+    """A bake over BoxVertexColors' real COLOR_0 keeps the colours in extras; they stay bit for bit through
+    compression (extras-only data is not compressed), and a re-targeted bake run on the compressed file puts them
+    back exactly."""
+    source = models_dir / "BoxVertexColors.glb"
+    doc = load(source)
+    apply_steps(doc, pipeline_from_dict({"step": [{"name": "bake-outline-normals", "preset": "liltoon",
+                                                   "overwrite": True}]}))
+    packed = tmp_path / "box.glb"
+    doc.save(packed, compress=Compression(method))
+    assert validator.problems(validator.validate(packed)) == {}
+    again = load(packed)
+    apply_steps(again, pipeline_from_dict({"step": [{"name": "bake-outline-normals", "preset": "threejs"}]}))
+    out = tmp_path / "again.glb"
+    again.save(out)  # uncompressed: the colours come back exactly
+    original = load(source).primitives()[0]
+    restored = load(out).primitives()[0]
+    corners_a, corners_b = _corners(original), _corners(restored)
+    np.testing.assert_array_equal(original.attribute("COLOR_0")[corners_a], restored.attribute("COLOR_0")[corners_b])
+    assert "_OUTLINE_NORMAL" in restored.attributes

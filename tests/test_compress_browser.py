@@ -79,7 +79,9 @@ def test_three_gltfloader_decodes_every_channel(models_dir, tmp_path, case, meth
                                                     "timeout_ms": 60000}], out_dir=tmp_path / "out")
     assert not result.console_errors, result.console_errors
     got = json.loads(result.results["model"])
-    reference = load(plain)
+    # meshopt keeps the vertex order: three's values against the plain bake, within the bounds. Draco may reorder
+    # a primitive (test_compress matches it to the plain bake): three's Draco decoder against DracoPy's, same file.
+    reference = load(plain) if method == "meshopt" else load(site / "model.glb")
     prims = reference.primitives()
     assert sorted(got["primitives"]) == sorted(f"{p.mesh_index}/{p.index}" for p in prims)
     assert got["skinned"] == sum(1 for n in reference.json.get("nodes", []) if "skin" in n and "mesh" in n)
@@ -91,9 +93,9 @@ def test_three_gltfloader_decodes_every_channel(models_dir, tmp_path, case, meth
             values = np.asarray(three["attributes"][THREE_NAMES.get(name, name.lower())], np.float64)
             expected = prim.attribute(name)
             values = values.reshape(len(expected), -1)
-            if name.startswith("WEIGHTS_") or (method == "draco" and name not in ("POSITION", "NORMAL")):
-                # exact data, seen through float32 in three (which also renormalizes skin weights)
-                np.testing.assert_allclose(values, expected, atol=1e-6, rtol=0, err_msg=f"{prim.label} {name}")
+            if name.startswith("WEIGHTS_") or method == "draco":
+                # the same data, seen through float32 in three (which also renormalizes skin weights)
+                np.testing.assert_allclose(values, expected, atol=1e-5, rtol=0, err_msg=f"{prim.label} {name}")
                 continue
             _assert_close(name, expected, values, settings, method == "draco", prim)
         index = np.arange(prim.vertex_count) if three["index"] is None else np.asarray(three["index"])
@@ -106,4 +108,5 @@ def test_three_gltfloader_decodes_every_channel(models_dir, tmp_path, case, meth
                 value = np.asarray(three["morphs"][three_name][t], np.float64).reshape(len(delta), -1)
                 if not three["relative"]:
                     value = value - np.asarray(three["attributes"][three_name]).reshape(len(delta), -1)
-                _assert_close("target", delta, value, settings, method == "draco", prim)
+                np.testing.assert_allclose(value, delta, atol=1e-5, rtol=0) if method == "draco" else _assert_close(
+                    "target", delta, value, settings, False, prim)

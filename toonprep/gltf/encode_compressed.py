@@ -245,11 +245,9 @@ def _mesh_roles(gltf: dict[str, Any]) -> dict[int, str]:
             for target in prim.get("targets", []):
                 for index in target.values():
                     put(index, "target")
-            extras = prim.get("extras")
-            if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
-                for entry in extras["toonprep"].values():
-                    if isinstance(entry, dict) and isinstance(entry.get("accessor"), int):
-                        put(entry["accessor"], "indices")
+            adjacency = _extras_entries(prim).get("adjacency")
+            if adjacency is not None:
+                put(adjacency["accessor"], "indices")
     others = {a for skin in gltf.get("skins", []) for a in [skin.get("inverseBindMatrices")]}
     others |= {s.get(k) for a in gltf.get("animations", []) for s in a.get("samplers", []) for k in ("input", "output")}
     for node in gltf.get("nodes", []):
@@ -265,6 +263,17 @@ def _mesh_roles(gltf: dict[str, Any]) -> dict[int, str]:
         and accessors[i]["count"] > 0
         and (role not in ("triangles", "indices") or accessors[i]["type"] == "SCALAR")
     }
+
+
+def _extras_entries(prim: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """``primitive.extras.toonprep`` entries that name an accessor: ``adjacency`` (an index buffer) and vertex data
+    toonprep keeps (a channel a bake replaced, where a normal layer starts). Others pass through untouched; so do
+    accessors only extras name (not compressed)."""
+    extras = prim.get("extras")
+    entries = extras.get("toonprep") if isinstance(extras, dict) else None
+    if not isinstance(entries, dict):
+        return {}
+    return {k: e for k, e in entries.items() if isinstance(e, dict) and isinstance(e.get("accessor"), int)}
 
 
 # ------------------------------------------------------------------------------------------------ meshopt
@@ -443,16 +452,20 @@ def _own_accessors(gltf: dict[str, Any], prim: dict[str, Any], replaced: set[int
     accessors = gltf["accessors"]
     slots = [(prim["attributes"], name) for name in prim["attributes"]]
     slots += [(prim, "indices")] if "indices" in prim else []
+    copies: dict[int, int] = {}
     for holder, key in slots:
         replaced.add(holder[key])
         accessors.append(copy.deepcopy(accessors[holder[key]]))
-        holder[key] = len(accessors) - 1
+        copies[holder[key]] = holder[key] = len(accessors) - 1
+    for entry in _extras_entries(prim).values():  # extras naming the primitive's NORMAL keep naming it
+        entry["accessor"] = copies.get(entry["accessor"], entry["accessor"])
 
 
 def _drop_unused_vertices(layout: _Layout, prim: dict[str, Any]) -> None:
     """Give a primitive that uses only some of its vertices (one vertex buffer shared by several primitives) new
-    accessors with just those, in their order: attributes, morph targets, indices and toonprep's index buffers in
-    extras, all renumbered. Draco keeps every vertex it is given, so each primitive would carry the whole buffer."""
+    accessors with just those, in their order: attributes, morph targets, indices, and what extras name (adjacency
+    renumbered, vertex data kept in extras cut to the same rows). Draco keeps every vertex it is given, so each
+    primitive would carry the whole buffer."""
     from .document import Document
 
     gltf = layout.gltf
@@ -467,8 +480,9 @@ def _drop_unused_vertices(layout: _Layout, prim: dict[str, Any]) -> None:
     renumber[used] = np.arange(len(used))
     layout.replaced |= {*attributes.values(), *(i for t in prim.get("targets", []) for i in t.values())}
     layout.replaced |= {prim["indices"]} if "indices" in prim else set()
+    subset: dict[int, int] = {}
     for name, index in list(attributes.items()):
-        attributes[name] = layout.add_accessor(layout.raw(index)[used], accessors[index], vertex=True)
+        subset[index] = attributes[name] = layout.add_accessor(layout.raw(index)[used], accessors[index], vertex=True)
     reader = Document(gltf, [layout.binary], Path("."))
     reader._owned = {}
     for target in prim.get("targets", []):
@@ -480,74 +494,83 @@ def _drop_unused_vertices(layout: _Layout, prim: dict[str, Any]) -> None:
         index = prim["indices"]
         prim["indices"] = layout.add_accessor(renumber[faces].astype(acc.layout_of(accessors[index]).dtype),
                                               accessors[index], vertex=False)
-    extras = prim.get("extras")
-    if isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict):
-        for entry in extras["toonprep"].values():
-            if isinstance(entry, dict) and isinstance(entry.get("accessor"), int):
-                index = entry["accessor"]
-                layout.replaced.add(index)
-                values = layout.raw(index)
-                entry["accessor"] = layout.add_accessor(renumber[values].astype(values.dtype), accessors[index],
-                                                        vertex=False)
+    for key, entry in _extras_entries(prim).items():
+        index = entry["accessor"]
+        if index in subset:  # the primitive's own attribute
+            entry["accessor"] = subset[index]
+            continue
+        layout.replaced.add(index)
+        if key == "adjacency":
+            values = layout.raw(index)
+            entry["accessor"] = layout.add_accessor(renumber[values].astype(values.dtype), accessors[index],
+                                                    vertex=False)
+        elif accessors[index]["count"] == count:  # vertex data kept in extras: the same rows as the vertices
+            plain = "bufferView" in accessors[index] and "sparse" not in accessors[index]
+            values = layout.raw(index) if plain else reader.read_accessor(index).astype(np.float32)
+            template = accessors[index] if plain else {"componentType": _FLOAT, "type": accessors[index]["type"]}
+            entry["accessor"] = layout.add_accessor(values[used], template, vertex=True)
 
 
 def _draco_primitive(DracoPy: Any, layout: _Layout, prim: dict[str, Any], where: str, settings: Compression) -> None:
+    """Encode one primitive as a Draco block: reordered for Draco's best ratio where nothing depends on the vertex
+    and triangle order (no morph targets, nothing in extras but the primitive's own attributes) and the result checks
+    out corner by corner, else with the order kept; checked against the bounds either way."""
     gltf = layout.gltf
     accessors = gltf["accessors"]
     attributes = prim["attributes"]
     positions = layout.raw(attributes["POSITION"]).astype(np.float64)
     count = len(positions)
-    if "indices" in prim:
-        faces = layout.raw(prim["indices"]).astype(np.uint32)
-    else:
-        faces = np.arange(count, dtype=np.uint32)
+    faces = layout.raw(prim["indices"]).astype(np.int64) if "indices" in prim else np.arange(count)
     faces = faces[: len(faces) - len(faces) % 3].reshape(-1, 3)
     normals = layout.raw(attributes["NORMAL"]).astype(np.float64) if "NORMAL" in attributes else None
     generic: dict[int, np.ndarray] = {}
     ids: dict[str, int] = {}
     for k, (name, index) in enumerate(sorted(attributes.items())):
-        if name in ("POSITION", "NORMAL"):
-            continue
-        values = layout.raw(index)
-        generic[100 + k] = np.ascontiguousarray(values.reshape(count, -1))
-        ids[name] = 100 + k
-    try:
-        data = DracoPy.encode(
-            positions, faces, quantization_bits=settings.position_bits, compression_level=7, preserve_order=True,
-            normals=normals, normal_quantization_bits=settings.normal_bits if normals is not None else None,
-            generic_attributes=generic or None,
-        )
-        decoded = DracoPy.decode(data)
-    except Exception as err:  # DracoPy raises its own types
-        raise ToonprepError(f"{where}: Draco cannot encode it ({err})") from None
-    out_faces = np.asarray(decoded.faces).reshape(-1, 3)
-    out_points = np.asarray(decoded.points)
-    if len(out_points) != count or not np.array_equal(out_faces, faces):
-        raise ToonprepError(f"{where}: Draco changed its vertices or triangles (degenerate or unused data); "
-                            f"use --compress meshopt")
+        if name not in ("POSITION", "NORMAL"):
+            generic[100 + k] = np.ascontiguousarray(layout.raw(index).reshape(count, -1))
+            ids[name] = 100 + k
+    grid = _DracoGrid(positions, settings.position_bits)
+    own = set(attributes.values())
+    referenced = any(e["accessor"] not in own for e in _extras_entries(prim).values())  # order-bound data
+    result = None
+    if not prim.get("targets") and not referenced:
+        data, decoded = _draco_round_trip(DracoPy, positions, faces, normals, generic, grid, settings, False, where)
+        result = _draco_match(positions, faces, generic, decoded, grid, data)
+        if result is not None and _normal_error(normals, decoded, result[2], result[3]) > normal_bound_degrees(
+                settings.normal_bits):
+            result = None  # corners paired wrongly (copies of one triangle with different normals): keep order
+    if result is None:
+        data, decoded = _draco_round_trip(DracoPy, positions, faces, normals, generic, grid, settings, True, where)
+        out_faces = np.asarray(decoded.faces, np.int64).reshape(-1, 3)
+        exact = len(np.asarray(decoded.points)) == count and np.array_equal(out_faces, faces) and all(
+            np.array_equal(np.asarray(decoded.get_attribute_by_unique_id(u)["data"]).reshape(v.shape), v)
+            for u, v in generic.items())
+        if not exact:
+            raise ToonprepError(f"{where}: Draco did not give back its vertices, triangles or attributes exactly; "
+                                f"use --compress meshopt")
+        result = (data, decoded, np.arange(count), np.arange(count))
+    data, decoded, before, after = result
+    out_points = np.asarray(decoded.points, np.float64).reshape(-1, 3)
+    kept = len(out_points)
+    if _normal_error(normals, decoded, before, after) > normal_bound_degrees(settings.normal_bits):
+        raise ToonprepError(f"{where}: Draco's NORMAL quantization missed its stated bound; use --compress meshopt")
     for attribute in decoded.attributes:
-        kind = attribute["attribute_type"]
-        if kind == 0:
+        if attribute["attribute_type"] == 0:
             ids["POSITION"] = attribute["unique_id"]
-        elif kind == 1 and normals is not None:
+        elif attribute["attribute_type"] == 1 and normals is not None:
             ids["NORMAL"] = attribute["unique_id"]
-    for name, unique in ids.items():
-        got = decoded.get_attribute_by_unique_id(unique)
-        if name not in ("POSITION", "NORMAL") and not np.array_equal(
-            np.asarray(got["data"]).reshape(generic[unique].shape), generic[unique]
-        ):
-            raise ToonprepError(f"{where}: Draco did not give back {name} exactly; use --compress meshopt")
-    position_accessor = accessors[attributes["POSITION"]]
-    position_accessor["min"], position_accessor["max"] = acc.value_bounds(out_points.astype(np.float32))
-    normal_accessor = accessors[attributes["NORMAL"]] if normals is not None else {}
-    if "min" in normal_accessor or "max" in normal_accessor:  # quantized: the bounds move with the data
-        normal_accessor["min"], normal_accessor["max"] = acc.value_bounds(
-            np.asarray(decoded.normals, np.float32).reshape(count, 3))
+    for name, index in attributes.items():
+        accessor = accessors[index]
+        accessor["count"] = kept
+        if "min" in accessor or "max" in accessor or name == "POSITION":
+            values = np.asarray(decoded.get_attribute_by_unique_id(ids[name])["data"])
+            accessor["min"], accessor["max"] = acc.value_bounds(
+                values.astype(acc.layout_of(accessor).dtype).reshape(kept, -1))
     for index in list(attributes.values()) + ([prim["indices"]] if "indices" in prim else []):
         accessors[index].pop("bufferView", None)
         accessors[index].pop("byteOffset", None)
     if "indices" not in prim:  # Draco always stores triangles: give the primitive an index accessor
-        accessors.append({"componentType": 5125 if count > 65535 else 5123, "count": faces.size, "type": "SCALAR"})
+        accessors.append({"componentType": 5125 if kept > 65535 else 5123, "count": faces.size, "type": "SCALAR"})
         prim["indices"] = len(accessors) - 1
     else:
         accessors[prim["indices"]]["count"] = faces.size
@@ -556,3 +579,99 @@ def _draco_primitive(DracoPy: Any, layout: _Layout, prim: dict[str, Any], where:
     extension = {"bufferView": len(gltf["bufferViews"]) - 1, "attributes": {n: ids[n] for n in sorted(ids)}}
     prim.setdefault("extensions", {})[DRACO] = extension
     layout.add_block(data, view)
+
+
+def _normal_error(normals: np.ndarray | None, decoded: Any, before: np.ndarray, after: np.ndarray) -> float:
+    """Largest angle (degrees) between original unit NORMALs ``before`` and decoded ones ``after`` (0 without)."""
+    if normals is None:
+        return 0.0
+    got = np.asarray(decoded.normals, np.float64).reshape(-1, 3)[after]
+    want = normals[before]
+    cosine = np.einsum("ij,ij->i", got, want) / np.maximum(
+        np.linalg.norm(got, axis=1) * np.linalg.norm(want, axis=1), 1e-30)
+    unit = np.abs(np.linalg.norm(want, axis=1) - 1.0) <= _UNIT_TOLERANCE
+    return float(np.degrees(np.arccos(np.clip(cosine[unit], -1.0, 1.0))).max(initial=0.0))
+
+
+@dataclass(frozen=True)
+class _DracoGrid:
+    """Draco's POSITION quantization grid, given explicitly so that a vertex's grid cell can be recomputed."""
+
+    origin: np.ndarray
+    extent: float
+    bits: int
+
+    def __init__(self, positions: np.ndarray, bits: int):
+        origin = positions.min(axis=0) if len(positions) else np.zeros(3)
+        extent = float(np.ptp(positions, axis=0).max()) if len(positions) else 0.0
+        object.__setattr__(self, "origin", origin.astype(np.float32).astype(np.float64))
+        object.__setattr__(self, "extent", extent if extent > 0 else 1.0)
+        object.__setattr__(self, "bits", bits)
+
+    def cells(self, positions: np.ndarray) -> np.ndarray:
+        """(n, 3) int64 grid cell of each position."""
+        step = self.extent / ((1 << self.bits) - 1)
+        return np.floor((positions - self.origin) / step + 0.5).astype(np.int64)
+
+
+def _draco_round_trip(DracoPy: Any, positions: np.ndarray, faces: np.ndarray, normals: np.ndarray | None,
+                      generic: dict[int, np.ndarray], grid: _DracoGrid, settings: Compression, keep_order: bool,
+                      where: str) -> tuple[bytes, Any]:
+    try:
+        data = DracoPy.encode(
+            positions, faces.astype(np.uint32), quantization_bits=settings.position_bits, compression_level=7,
+            quantization_range=grid.extent, quantization_origin=grid.origin.tolist(), preserve_order=keep_order,
+            normals=normals, normal_quantization_bits=settings.normal_bits if normals is not None else None,
+            generic_attributes=generic or None,
+        )
+        return data, DracoPy.decode(data)
+    except Exception as err:  # DracoPy raises its own types
+        raise ToonprepError(f"{where}: Draco cannot encode it ({err})") from None
+
+
+def _draco_match(positions: np.ndarray, faces: np.ndarray, generic: dict[int, np.ndarray], decoded: Any,
+                 grid: _DracoGrid, data: bytes) -> tuple[bytes, Any, np.ndarray, np.ndarray] | None:
+    """``(data, decoded, original vertex, decoded vertex)`` per corner when the reordered result holds the same
+    triangles (same winding; any order and rotation) of the same corners, else None. A decoded vertex stands for the
+    original vertices within half a grid step (plus float slack) whose other attributes are equal bit for bit;
+    they must all be copies of one vertex (same position bits and attributes), which Draco may have merged."""
+    from scipy.spatial import cKDTree
+
+    out_points = np.asarray(decoded.points, np.float64).reshape(-1, 3)
+    out_faces = np.asarray(decoded.faces, np.int64).reshape(-1, 3)
+    if out_faces.shape != faces.shape or not len(out_points):
+        return None
+
+    def rows(values: list[np.ndarray], n: int) -> np.ndarray:
+        parts = [np.ascontiguousarray(v).reshape(n, -1).view(np.uint8).reshape(n, -1) for v in values]
+        return np.concatenate(parts, axis=1) if parts else np.zeros((n, 0), np.uint8)
+
+    try:
+        attributes = rows([v for v in generic.values()], len(positions))
+        out_attributes = rows([np.asarray(decoded.get_attribute_by_unique_id(u)["data"]).astype(v.dtype)
+                               for u, v in generic.items()], len(out_points))
+    except (ValueError, TypeError):
+        return None
+    _, copies = np.unique(np.concatenate([positions.astype(np.float32).view(np.uint8).reshape(len(positions), -1),
+                                          attributes], axis=1), axis=0, return_inverse=True)
+    copies = copies.reshape(-1)  # original vertex -> which vertex it is a copy of
+    step = grid.extent / ((1 << grid.bits) - 1)
+    candidates = cKDTree(positions).query_ball_point(out_points, 0.51 * step + 1e-6 * grid.extent, p=np.inf)
+    source = np.full(len(out_points), -1, np.int64)
+    for d, near in enumerate(candidates):  # one short list per decoded vertex
+        same = [c for c in near if np.array_equal(attributes[c], out_attributes[d])]
+        if not same or len({int(copies[c]) for c in same}) != 1:
+            return None
+        source[d] = copies[same[0]]
+    original, packed = _canonical(copies[faces], faces), _canonical(source[out_faces], out_faces)
+    if not np.array_equal(original[0], packed[0]):
+        return None
+    return data, decoded, original[1].reshape(-1), packed[1].reshape(-1)
+
+
+def _canonical(keys: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles (as corner keys, and as vertices) rotated to start at their smallest key, then sorted."""
+    turn = (np.argmin(keys, axis=1)[:, None] + np.arange(3)) % 3
+    keys, faces = np.take_along_axis(keys, turn, 1), np.take_along_axis(faces, turn, 1)
+    order = np.lexsort(keys.T[::-1])
+    return keys[order], faces[order]
