@@ -2,7 +2,8 @@
 
 Rows (issue 13): ``bake-outline-normals`` on the demo robot (toonprep.demo, small) and on the 1,310,720-triangle
 fully split sphere (meshes.py, 3,932,160 vertices), the first command on an empty kernel cache (both assets), and
-``preview`` of the split sphere at 1024x1024 with 4x MSAA (whole process; bench_preview.py times single frames).
+``preview`` of the split sphere at 1024x1024 with the default sample count (whole process; bench_preview.py times
+single frames).
 
 Each run is a fresh Python process running that checkout's ``cli.main`` (``python -m cli`` would run the installed
 ``toonprep_cli`` package, whichever checkout that is); the table gives the median over ``--runs`` of wall time, CPU time
@@ -112,9 +113,9 @@ def main() -> None:
                           ["bake-outline-normals", str(assets["robot"]), "-o", str(out / "robot.glb"), "-q"], True),
         "cold-sphere": Row("first command, empty cache: split sphere",
                            ["bake-outline-normals", str(assets["sphere"]), "-o", str(out / "sphere.glb"), "-q"], True),
-        "preview": Row("preview, split sphere, 1024x1024, 4x MSAA",
+        "preview": Row("preview, split sphere, 1024x1024, default samples",  # 4x MSAA before --samples auto
                        ["preview", str(assets["sphere"]), "-o", str(out / "sphere.png"), "--size", "1024x1024",
-                        "--samples", "4", "-q"]),
+                        "-q"]),
     }
     base_env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "NUMBA_CACHE_DIR")}
     base_env["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
