@@ -20,12 +20,14 @@ meshopt (:data:`MESHOPT`), per accessor, by what it holds:
 * integers (JOINTS, unorm8 colours, quantized input) and WEIGHTS_n: exact.
 * indices (and toonprep's adjacency buffers): exact; the triangle codec where it gives back the same order.
 
-Draco (:data:`DRACO`), per triangle-list primitive, vertex order and triangles preserved (so morph targets, which
-stay plain accessors, and adjacency buffers keep matching): POSITION quantized to ``position_bits`` over its
-bounding cube (within ``extent / 2^bits``), NORMAL at ``normal_bits`` (Draco's octahedral quantization), every
-other attribute as a lossless generic attribute. An accessor two primitives share is given to each as
-its own copy. Refused: signed-integer attributes (DracoPy cannot store them), sparse attributes, and any primitive
-whose decoded data differs from what was encoded.
+Draco (:data:`DRACO`), per triangle-list primitive: POSITION quantized to ``position_bits`` over its bounding cube
+(within ``extent / 2^bits``), NORMAL at ``normal_bits`` (Draco's octahedral quantization, checked against
+:func:`normal_bound_degrees`), every other attribute as a lossless generic attribute. Draco may reorder and merge
+the vertices of a primitive whose order nothing else depends on (no morph targets, nothing in extras but its own
+attributes) when every decoded triangle matches an original one corner by corner; otherwise the order is kept
+exactly (morph targets stay plain accessors and adjacency buffers keep matching). Each primitive gets its own copy of
+accessors it shares, cut to the vertices it uses. Refused: signed-integer attributes (DracoPy cannot store them),
+sparse attributes, and a primitive whose order-keeping encoding does not decode exactly.
 """
 
 from __future__ import annotations
@@ -657,12 +659,19 @@ def _draco_match(positions: np.ndarray, faces: np.ndarray, generic: dict[int, np
     copies = copies.reshape(-1)  # original vertex -> which vertex it is a copy of
     step = grid.extent / ((1 << grid.bits) - 1)
     candidates = cKDTree(positions).query_ball_point(out_points, 0.51 * step + 1e-6 * grid.extent, p=np.inf)
-    source = np.full(len(out_points), -1, np.int64)
-    for d, near in enumerate(candidates):  # one short list per decoded vertex
-        same = [c for c in near if np.array_equal(attributes[c], out_attributes[d])]
-        if not same or len({int(copies[c]) for c in same}) != 1:
-            return None
-        source[d] = copies[same[0]]
+    counts = np.fromiter((len(c) for c in candidates), dtype=np.int64, count=len(out_points))
+    if not counts.all():
+        return None
+    near = np.concatenate([np.asarray(c, dtype=np.int64) for c in candidates])
+    owner = np.repeat(np.arange(len(out_points)), counts)
+    same = (attributes[near] == out_attributes[owner]).all(axis=1)
+    low = np.full(len(out_points), np.iinfo(np.int64).max)
+    high = np.full(len(out_points), -1)
+    np.minimum.at(low, owner[same], copies[near[same]])
+    np.maximum.at(high, owner[same], copies[near[same]])
+    if (high < 0).any() or (low != high).any():  # no original, or originals that are not copies of one vertex
+        return None
+    source = high
     original, packed = _canonical(copies[faces], faces), _canonical(source[out_faces], out_faces)
     if not np.array_equal(original[0], packed[0]):
         return None
