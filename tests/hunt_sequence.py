@@ -3,7 +3,9 @@
 An *action* is a plain dict (JSON-ready, so a failing sequence prints and pastes into a regression test):
 
 * ``{"step": NAME, "options": {...}}`` for every step of :data:`toonprep.steps.STEPS`, applied through the Python
-  API (``options_from_dict``, as a pipeline file does);
+  API (``options_from_dict``, as a pipeline file does); with ``"via": "cli"`` (bake-outline-normals and
+  edit-normals) the same options go through the command line instead (:func:`cli_arguments`: ``--overwrite``,
+  ``--as NAME``, ...) on a saved copy, and the session goes on from the command's output;
 * ``{"step": "paint", "strokes": [...]}``: a stroke file replayed headless through :class:`PaintSession`; each
   stroke names its points by ``at`` (fractions in [0, 1) of the session's rows, so the same action paints the same
   vertices on every replay) and its radius by ``radius`` (multiples of the session's default radius);
@@ -111,7 +113,7 @@ def apply_action(doc: Document, action: dict[str, Any], outputs: Path) -> Docume
     """Apply one action to ``doc`` (in place), returning the document to go on with (a reload gives a new one)."""
     name = action["step"]
     if name == "paint":
-        from toonprep.preview import paint
+        from toonprep import paint
 
         session = paint.PaintSession(doc)
         for stroke in paint.strokes_from_json(paint_strokes(session, action["strokes"]), paint.Brush()):
@@ -127,10 +129,67 @@ def apply_action(doc: Document, action: dict[str, Any], outputs: Path) -> Docume
         path = outputs / action["name"]
         doc.save(path)
         return load(path) if action.get("reload") else doc
+    if action.get("via") == "cli":
+        return _run_cli(doc, name, action["options"], outputs.parent / "cli")
     from toonprep.steps import options_from_dict, step_module
 
     step_module(name).apply(doc, options_from_dict(name, action["options"]))
     return doc
+
+
+def cli_arguments(name: str, options: dict[str, Any]) -> list[str]:
+    """The command line (after the input) that asks for ``options`` of bake-outline-normals or edit-normals."""
+    def vector(values: list[float]) -> str:
+        return ",".join(repr(float(v)) for v in values)
+
+    argv: list[str] = []
+    if name == "edit-normals":
+        operation = options["operation"]
+        argv.append(operation)
+        if operation in ("align", "flatten"):
+            argv.append(vector(options["axis"]))
+        if operation == "smooth":
+            argv.append(str(options.get("iterations", 10)))
+        if "target" in options:
+            argv += ["--target", vector(options["target"])]
+        for mesh in options.get("mesh", []):
+            argv += ["--mesh", mesh]
+        argv += ["--mix", options.get("mix", "blend"), "--factor", repr(float(options.get("factor", 1.0)))]
+        if options.get("keep_sharp"):
+            argv.append("--keep-sharp")
+        if options.get("id"):
+            argv += ["--as", options["id"]]
+        return argv
+    for key in ("preset", "target", "name", "space", "encoding", "width", "scope"):
+        if options.get(key) is not None:
+            argv += [f"--{key}", str(options[key])]
+    for flag in ("overwrite", "next_free", "fill_sets"):
+        if options.get(flag):
+            argv.append("--" + flag.replace("_", "-"))
+    return argv
+
+
+def _run_cli(doc: Document, name: str, options: dict[str, Any], folder: Path) -> Document:
+    """Save ``doc``, run ``toonprep NAME`` on it in this process, and go on from its output. Exit 2 is a refusal
+    (:class:`ToonprepError` with the message); anything else but 0 is a failure of the hunt."""
+    import contextlib
+    import io
+
+    from toonprep_cli.main import main
+
+    folder.mkdir(parents=True, exist_ok=True)
+    number = len(list(folder.glob("in*.glb")))
+    source, target = folder / f"in{number}.glb", folder / f"out{number}.glb"
+    copy.deepcopy(doc).save(source)
+    errors = io.StringIO()
+    with contextlib.redirect_stderr(errors), contextlib.redirect_stdout(io.StringIO()):
+        status = main([name, str(source), "-o", str(target), *cli_arguments(name, options), "-q"])
+    lines = [line for line in errors.getvalue().splitlines() if line.startswith("toonprep: error:")]
+    if status == 2:
+        assert len(lines) == 1 and not target.exists(), f"exit 2 must be one error line and no output: {errors}"
+        raise ToonprepError(lines[0][len("toonprep: error: "):])
+    assert status == 0, f"toonprep {name} exited {status}: {errors.getvalue()}"
+    return load(target)
 
 
 def bake_channel(options: dict[str, Any]) -> tuple[str, str]:

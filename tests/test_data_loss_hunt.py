@@ -3,7 +3,8 @@
 The machine (:class:`DataLossHunt`) loads a model of ``../shared/models`` (the built-in demo robot when the corpus
 is absent) and runs a random sequence of actions on it: bake-outline-normals with a random preset, target, space,
 encoding, width, scope and overwrite; build-adjacency; extract-edges; transfer-normals with a random proxy (analytic
-shapes, a smoothed copy, a corpus mesh); edit-normals (unnamed, and named once the step has instances); a replayed
+shapes, a smoothed copy, a corpus mesh); edit-normals (unnamed, and named once the step has instances); bakes and
+edits also through the command line (``--overwrite``, ``--as NAME``), which must agree with the API; a replayed
 paint stroke (normal brushes and mask brushes on COLOR and custom channels); embed-ramp; save as .glb or .gltf,
 optionally reloading the file. Every action runs through :class:`hunt_sequence.Session`, which checks after each
 one, with the independent reader of :mod:`hunt_oracle`, that nothing toonprep was not asked to write changed (vs
@@ -44,13 +45,7 @@ EXAMPLES = int(os.environ.get("TOONPREP_HUNT_EXAMPLES", "0") or 0)
 STEPS = int(os.environ.get("TOONPREP_HUNT_STEPS", "10"))
 RANDOM = EXAMPLES > 0
 #: Problem lines of issue-10 items still being fixed (pattern -> regression test); see the module docstring.
-KNOWN_OPEN: dict[str, str] = {
-    r"\(\{\"options\":\{.*\"step\":\"bake-outline-normals\"\}\): vs the step before: .*NORMAL changed":
-        "test_bake_rerun_keeps_a_normal_edit_on_a_primitive_that_had_no_normal",
-    r"\(\{\"step\":\"remove-bake\"\}\): vs the step before: .*NORMAL is gone":
-        "test_removing_the_bake_keeps_a_normal_edit_made_after_it",
-    r"MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY": "test_bake_moved_away_keeps_colour_sets_contiguous",
-}
+KNOWN_OPEN: dict[str, str] = {}  # bake findings (generated NORMAL, set contiguity): fixed
 
 pytestmark = pytest.mark.skipif(
     not validator.available() and os.environ.get("TOONPREP_REQUIRE_VALIDATOR") != "1",
@@ -187,9 +182,9 @@ class DataLossHunt(RuleBasedStateMachine):
                 return
             assert self.tainted, "\n".join([f"model {self.session.source.name}", *self.session.problems])
 
-    @rule(options=bake_options())
-    def bake_outline_normals(self, options: dict) -> None:
-        self._run({"step": "bake-outline-normals", "options": options})
+    @rule(options=bake_options(), cli=st.booleans())
+    def bake_outline_normals(self, options: dict, cli: bool) -> None:
+        self._run({"step": "bake-outline-normals", "options": options, **({"via": "cli"} if cli else {})})
 
     @precondition(lambda self: hasattr(bake_outline_normals, "remove"))
     @rule()
@@ -210,9 +205,9 @@ class DataLossHunt(RuleBasedStateMachine):
     def transfer_normals(self, options: dict) -> None:
         self._run({"step": "transfer-normals", "options": options})
 
-    @rule(options=edit_options())
-    def edit_normals(self, options: dict) -> None:
-        self._run({"step": "edit-normals", "options": options})
+    @rule(options=edit_options(), cli=st.booleans())
+    def edit_normals(self, options: dict, cli: bool) -> None:
+        self._run({"step": "edit-normals", "options": options, **({"via": "cli"} if cli else {})})
 
     @precondition(lambda self: self.session is not None and self.session.normal_runs)
     @rule(data=st.data())
@@ -220,7 +215,8 @@ class DataLossHunt(RuleBasedStateMachine):
         """Run a normal step again with the options of its last run (the rerun invariant's trigger)."""
         keys = sorted(self.session.normal_runs)
         key = data.draw(st.sampled_from(keys))
-        self._run({"step": key.split("#")[0], "options": self.session.normal_runs[key]})
+        self._run({"step": key.split("#")[0], "options": self.session.normal_runs[key],
+                   **({"via": "cli"} if key.startswith("edit") and data.draw(st.booleans()) else {})})
 
     @rule(stroke_list=strokes())
     def paint(self, stroke_list: list) -> None:
