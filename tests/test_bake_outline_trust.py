@@ -404,3 +404,41 @@ def test_a_generated_normal_gets_morph_deltas_of_the_morphed_shape(tmp_path, nam
             np.testing.assert_allclose(normals, expected, atol=1e-5)
     reports = validator.validate_many([source, out])
     assert validator.new_issues(reports[source], reports[out]) == []
+
+
+# ---------------------------------------------------------------------------------- work other steps did since
+def test_a_normal_edited_after_the_bake_generated_it_is_kept_by_a_rebake_and_by_remove(tmp_path):
+    doc = load(model("SimpleSkin.gltf"))  # no NORMAL: the bake generates one
+    apply(doc, Options())
+    prim = doc.primitives()[0]
+    edited = prim.normals * np.float32(-1.0)  # stands for edit-normals / paint replacing NORMAL
+    prim.set_attribute("NORMAL", edited)
+    baked = load(Path(doc.save(tmp_path / "edited.glb")))
+    report = apply(baked, Options())
+    assert not any("no NORMAL" in note for note in report["primitives"][0]["notes"])
+    np.testing.assert_array_equal(baked.primitives()[0].normals, edited)
+    assert "NORMAL" not in baked.primitives()[0].json["extras"]["toonprep"]["outline_normals"]["channels"]
+    remove(baked)
+    np.testing.assert_array_equal(baked.primitives()[0].normals, edited)
+
+
+def test_a_colour_set_added_after_the_bake_keeps_the_sets_contiguous_when_the_bake_moves(tmp_path):
+    doc = load(model("Box.glb"))
+    apply(doc, Options(target="color:0", space="object"))  # COLOR_0 created by the bake
+    prim = doc.primitives()[0]
+    mask = np.random.default_rng(2).random((prim.vertex_count, 4)).astype(np.float32)
+    prim.set_attribute("COLOR_1", mask)  # another step adds COLOR_1 after it
+    out = tmp_path / "moved.glb"
+    report = apply(doc, Options())  # the bake moves to _OUTLINE_NORMAL
+    assert any("COLOR_0 kept as a neutral set" in note for note in report["primitives"][0]["notes"])
+    doc.save(out)
+    prim = load(out).primitives()[0]
+    np.testing.assert_array_equal(prim.attribute("COLOR_0"), 1.0)
+    np.testing.assert_array_equal(prim.attribute("COLOR_1"), mask)
+    assert prim.json["extras"]["toonprep"]["outline_normals"]["channels"] == ["COLOR_0", "_OUTLINE_NORMAL"]
+    source = model("Box.glb")
+    reports = validator.validate_many([source, out])
+    assert validator.new_issues(reports[source], reports[out]) == []
+    again = load(out)
+    remove(again)
+    assert list(again.primitives()[0].attributes)[-2:] == ["COLOR_1", "COLOR_0"]

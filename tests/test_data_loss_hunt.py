@@ -99,6 +99,8 @@ def bake_options(draw: st.DrawFn) -> dict:
     options["scope"] = draw(st.sampled_from(["mesh", "primitive", "scene"]))
     if draw(st.integers(0, 3)) == 0:
         options["overwrite"] = True
+    if draw(st.integers(0, 4)) == 0:
+        options.update(weighting=draw(st.sampled_from(["area", "uniform"])), weld_tolerance=1e-4, morph_targets=False)
     return options
 
 
@@ -111,6 +113,10 @@ def selection(draw: st.DrawFn) -> dict:
     options["factor"] = draw(st.sampled_from([1.0, 0.5]))
     if draw(st.integers(0, 3)) == 0:
         options["keep_sharp"] = True
+    if draw(st.integers(0, 4)) == 0:
+        options["mask"] = draw(st.sampled_from(["color.r", "color.a", "_MASK", "joint:torso_joint_1",
+                                                "joint:b_Spine01_02", "joint:Skeleton_torso_joint_1"]))
+        options["falloff"] = draw(st.sampled_from([0.0, 0.05]))
     return options
 
 

@@ -50,7 +50,6 @@ def check(source: Path, tmp_path: Path, actions: list[dict]) -> None:
 
 
 # ------------------------------------------------------------------------------------------- found by the hunt
-@pytest.mark.xfail(strict=True, reason="hunt finding: bake rerun recomputes a NORMAL it generated over later edits")
 def test_bake_rerun_keeps_a_normal_edit_on_a_primitive_that_had_no_normal(tmp_path):
     """bake (generates NORMAL) -> edit-normals align -> bake again: the second bake must not throw the edit away.
     Found on Fox.glb and box_sparse.glb (no NORMAL); bake_outline_normals._prepare recomputes NORMAL whenever the
@@ -58,7 +57,6 @@ def test_bake_rerun_keeps_a_normal_edit_on_a_primitive_that_had_no_normal(tmp_pa
     check(cube_without_normals(tmp_path), tmp_path, [BAKE, ALIGN, BAKE])
 
 
-@pytest.mark.xfail(strict=True, reason="hunt finding: bake rerun recomputes a NORMAL it generated over later paint")
 def test_bake_rerun_keeps_painted_normals_on_fox(tmp_path):
     """The same on a real skinned asset without NORMAL, with a replayed paint stroke as the edit."""
     paint = {"step": "paint", "strokes": [{"brush": "toward", "at": [0.5], "radius": 20.0, "strength": 1.0,
@@ -66,14 +64,12 @@ def test_bake_rerun_keeps_painted_normals_on_fox(tmp_path):
     check(model("Fox.glb"), tmp_path, [BAKE, paint, BAKE])
 
 
-@pytest.mark.xfail(strict=True, reason="hunt finding: remove() drops a generated NORMAL that later edits built on")
 def test_removing_the_bake_keeps_a_normal_edit_made_after_it(tmp_path):
     """bake (generates NORMAL) -> edit-normals -> bake_outline_normals.remove: the edited NORMAL is the user's
     work now; removing the bake must not delete it (found on SimpleSkin.gltf)."""
     check(cube_without_normals(tmp_path), tmp_path, [BAKE, ALIGN, REMOVE_BAKE])
 
 
-@pytest.mark.xfail(strict=True, reason="hunt finding: a bake moved away leaves a painted COLOR_1 without COLOR_0")
 @pytest.mark.parametrize("away", [BAKE, REMOVE_BAKE], ids=["redirected", "removed"])
 def test_bake_moved_away_keeps_colour_sets_contiguous(tmp_path, away):
     """bake to color:0 (COLOR_0 created) -> paint a mask into color_1.g (COLOR_1 created after it) -> bake to the

@@ -273,12 +273,14 @@ def remove(doc: Document) -> dict[str, Any]:
     morph deltas, a generated NORMAL or TANGENT, added COLOR/TEXCOORD sets), put back the channels it replaced
     (the same accessors, so the same JSON and bytes as in its input, at their place among the attributes), and
     drop its record (and ``primitive.extras`` where the bake created it; ``asset.extras`` when it is left empty).
+    A NORMAL bake generated that a later edit replaced is the edit's and stays; a COLOR/TEXCOORD set bake added
+    below one another step added since becomes a neutral set (white, zero) so the sets stay contiguous.
     Returns ``{"primitives": n, "restored": [channel, ...]}`` (n = primitives that had a bake)."""
     count, restored = 0, []
     for prim in doc.primitives(triangles_only=False):
         if _record(prim) is not None or _kept(prim):
             count += 1
-            restored += _unbake(prim)
+            restored += _unbake(prim)[0]
     extras = doc.json.get("asset", {}).get("extras")
     record = extras.get("toonprep") if isinstance(extras, dict) else None
     steps = record.get("steps") if isinstance(record, dict) else None
@@ -311,6 +313,11 @@ def _kept(prim: Primitive) -> dict[str, dict[str, Any]]:
 
 
 _ORIGINAL = f"{RECORD}.original."
+#: ``{"accessor": i}``: the NORMAL bake generated, so that a NORMAL an edit put there since is not taken for bake's.
+_GENERATED_NORMAL = f"{RECORD}.generated.NORMAL"
+#: In a restored view: a COLOR/TEXCOORD set that undoing the bake has to fill (a neutral set keeps the sets
+#: contiguous where another step added a higher one after the bake).
+_NEUTRAL = -1
 
 
 def _restored(prim: Primitive) -> tuple[dict[str, int], list[dict[str, int]]]:
@@ -322,11 +329,31 @@ def _restored(prim: Primitive) -> tuple[dict[str, int], list[dict[str, int]]]:
     for entry in sorted(_kept(prim).values(), key=lambda e: e["position"]):
         holder = attributes if "target" not in entry else targets[entry["target"]]
         _insert(holder, entry["position"], entry["channel"], entry["accessor"])
+    for name in _gaps(attributes):
+        attributes[name] = _NEUTRAL
     return attributes, targets
 
 
-def _unbake(prim: Primitive, prune: bool = True) -> list[str]:
-    """Undo the previous bake on ``prim`` (see :func:`remove`); returns the channels put back. ``prune`` drops
+def _gaps(attributes: dict[str, Any]) -> list[str]:
+    """COLOR_k / TEXCOORD_k missing below a set that is present."""
+    missing = []
+    for prefix in ("COLOR", "TEXCOORD"):
+        numbers = [int(k[len(prefix) + 1:]) for k in attributes if re.fullmatch(rf"{prefix}_\d+", k)]
+        missing += [f"{prefix}_{k}" for k in range(max(numbers, default=-1)) if f"{prefix}_{k}" not in attributes]
+    return missing
+
+
+def _neutral_set(prim: Primitive, name: str) -> None:
+    """A COLOR set of white (unorm8, the neutral vertex colour) or a TEXCOORD set of zeros."""
+    if name.startswith("COLOR_"):
+        prim.set_attribute(name, np.full((prim.vertex_count, 4), 255, np.uint8), normalized=True)
+    else:
+        prim.set_attribute(name, np.zeros((prim.vertex_count, 2), np.float32))
+
+
+def _unbake(prim: Primitive, prune: bool = True) -> tuple[list[str], list[str]]:
+    """Undo the previous bake on ``prim`` (see :func:`remove`); returns (the channels put back, the neutral sets
+    added where a set the bake wrote is gone but a higher one another step added stays). ``prune`` drops
     ``extras.toonprep`` and ``extras`` when they are left empty."""
     record = _record(prim) or {}
     kept = _kept(prim)
@@ -340,14 +367,17 @@ def _unbake(prim: Primitive, prune: bool = True) -> list[str]:
             holder = prim.attributes
             restored.append(entry["channel"])
         _insert(holder, entry["position"], entry["channel"], entry["accessor"])
+    neutral = _gaps(prim.attributes)
+    for name in neutral:
+        _neutral_set(prim, name)
     owned = prim.toonprep_extras()
-    for key in [RECORD, *kept]:
+    for key in [RECORD, _GENERATED_NORMAL, *kept]:
         owned.pop(key, None)
     if prune and not owned:
         del prim.json["extras"]["toonprep"]
         if not prim.json["extras"] and record.get("extras_created") is True:
             del prim.json["extras"]
-    return restored
+    return restored, neutral
 
 
 def _insert(holder: dict[str, Any], position: int, key: str, value: Any) -> None:
@@ -361,7 +391,7 @@ def _insert(holder: dict[str, Any], position: int, key: str, value: Any) -> None
 def _keep_original(prim: Primitive, view: dict[str, int], targets: list[dict[str, int]], channel: str) -> dict:
     """Entries that keep ``channel``'s accessor and its morph deltas as the restored view holds them."""
     entries: dict[str, dict[str, Any]] = {}
-    if channel in view:
+    if view.get(channel, _NEUTRAL) >= 0:
         entries[_ORIGINAL + channel] = {"accessor": view[channel], "channel": channel,
                                         "position": list(view).index(channel)}
     for t, target in enumerate(targets):
@@ -409,7 +439,7 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
             raise ToonprepError(f"{prim.label}: {channel} would leave {', '.join(job.fill)} empty (glTF numbers "
                                 f"{prefix} sets from 0 without gaps); use --target {plan.target}:{free}, or "
                                 f"--fill-sets to add them ({'white' if prefix == 'COLOR' else 'zero'})")
-    if channel in view:
+    if view.get(channel, _NEUTRAL) >= 0:
         job.previous = prim.doc.read_accessor(view[channel])
         require(job.previous.shape[0] == prim.vertex_count,
                 f"{prim.label}: {channel} has {job.previous.shape[0]} values for {prim.vertex_count} vertices")
@@ -434,7 +464,7 @@ def _occupant(prim: Primitive, view: dict[str, int], channel: str) -> str | None
     """What ``channel`` holds in the restored view that must not be replaced without ``overwrite``; None when it
     is free: absent, a COLOR set that is constant white (1, 1, 1[, 1]: exporters' default, the identity on the
     base colour), or a COLOR set that ``toonprep paint`` created and painted in alpha only (a width mask)."""
-    if channel not in view:
+    if view.get(channel, _NEUTRAL) < 0:
         return None
     if channel.startswith("COLOR_"):
         values = prim.doc.read_accessor(view[channel])
@@ -492,7 +522,7 @@ def _tangent_frame(job: _Job) -> None:
         return
     texture = _normal_texture(prim)
     uv = f"TEXCOORD_{(texture or {}).get('texCoord', 0)}"
-    if uv in view and uv != job.plan.channel:
+    if view.get(uv, _NEUTRAL) >= 0 and uv != job.plan.channel:
         job.tangents = _generate_tangents(prim, job.normals, uv)
         job.tangent_frame = uv
         return
@@ -547,7 +577,11 @@ def _record(prim: Primitive) -> dict[str, Any] | None:
     if not isinstance(entry, dict):
         return None
     channels = entry.get("channels")
-    return {**entry, "channels": [c for c in channels if isinstance(c, str)] if isinstance(channels, list) else []}
+    channels = [c for c in channels if isinstance(c, str)] if isinstance(channels, list) else []
+    generated = owned.get(_GENERATED_NORMAL)
+    if isinstance(generated, dict) and generated.get("accessor") != prim.attributes.get("NORMAL"):
+        channels = [c for c in channels if c != "NORMAL"]  # an edit replaced the NORMAL bake generated: not ours
+    return {**entry, "channels": channels}
 
 
 def _normal_texture(prim: Primitive) -> dict[str, Any] | None:
@@ -709,14 +743,20 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
     entries.update(_keep_original(prim, view, targets, plan.channel))  # the channel this bake replaces
     owned = prim.toonprep_extras()
     place = list(owned).index(RECORD) if RECORD in owned else len(owned)
-    for name in _unbake(prim, prune=False):
+    restored, neutral = _unbake(prim, prune=False)
+    for name in restored:
         if name != plan.channel:
             job.notes.append(f"{name} put back as it was before the previous bake replaced it")
     written = [plan.channel]
+    for name in neutral:
+        if name != plan.channel:
+            written.insert(-1, name)
+            job.notes.append(f"{name} kept as a neutral set: a higher set was added after the previous bake")
     normal_deltas = 0
     if job.computed_normals:
         prim.set_attribute("NORMAL", job.normals)
         written.insert(0, "NORMAL")
+        entries[_GENERATED_NORMAL] = {"accessor": prim.attributes["NORMAL"]}
         normal_deltas = _write_normal_deltas(job)
     if job.generates_tangents:
         prim.set_attribute("TANGENT", job.tangents.astype(np.float32))
