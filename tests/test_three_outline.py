@@ -304,3 +304,20 @@ def test_instanced_meshes_are_left_alone(site, tmp_path):
     result = browser.run(base + "index.html", [{"wait": "window.ready === true"},
                                                {"eval": "T.instancedCheck()", "name": "counts"}], out_dir=tmp_path)
     assert result.results["counts"] == {"hulls": 1, "toonMaterials": 1, "instancedMaterial": "MeshStandardMaterial"}
+
+
+def test_plugin_keeps_morph_weights_and_target_names(site, tmp_path):
+    """The plugin adds morph attributes without resetting what GLTFLoader set up from the file."""
+    base, files = site
+    doc = load(morph_cube(files / "amc-named.glb"))
+    step_module("bake-outline-normals").apply(doc, options_from_dict("bake-outline-normals", {}))
+    doc.json["meshes"][0]["extras"] = {"targetNames": ["thin", "angle"]}
+    doc.json["meshes"][0]["weights"] = [0.25, 0.5]
+    doc.save(files / "amc-named.toon.glb")
+    result = browser.run(base + "index.html", [{"wait": "window.ready === true"},
+                                               {"eval": "T.load('/m/amc-named.toon.glb')", "name": "info"}],
+                         out_dir=tmp_path)
+    mesh = result.results["info"]["meshes"][0]
+    assert mesh["morphNames"] == ["thin", "angle"]
+    assert mesh["morphWeights"] == [0.25, 0.5]
+    assert "_outline_normal" in mesh["morphChannels"]

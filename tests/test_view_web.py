@@ -41,12 +41,14 @@ def shapes(path: Path, baked: bool = True) -> Path:
     return path
 
 
-def corpus_baked(name: str, out: Path) -> Path:
+def corpus_baked(name: str, out: Path, target_names: list[str] | None = None) -> Path:
     source = MODELS / name
     if not source.is_file():
         pytest.skip(f"real model corpus not found at {MODELS}")
     doc = load(source)
     step_module("bake-outline-normals").apply(doc, options_from_dict("bake-outline-normals", {}))
+    if target_names:
+        doc.json["meshes"][0].setdefault("extras", {})["targetNames"] = target_names
     doc.save(out)
     return out
 
@@ -151,7 +153,7 @@ def test_served_page_controls_change_the_picture(tmp_path):
 def test_animation_and_morph_controls(tmp_path):
     browser.require()
     fox = corpus_baked("Fox.glb", tmp_path / "fox.toon.glb")
-    cube = corpus_baked("AnimatedMorphCube.glb", tmp_path / "cube.toon.glb")
+    cube = corpus_baked("AnimatedMorphCube.glb", tmp_path / "cube.toon.glb", target_names=["thin", "angle"])
     shots: dict[str, np.ndarray] = {}
     results = {}
     for model, actions in (
@@ -183,7 +185,7 @@ def test_animation_and_morph_controls(tmp_path):
     assert changed(shots["bind-again"], shots["bind"]) == 0  # back to the file's node transforms
     assert abs(float(results["duration"]) - 1.1583) < 0.01
     assert 0.05 < results["played"] < 1.1583  # play advanced the scrubber from 0
-    assert len(results["morphs"]) == 2, results["morphs"]
+    assert results["morphs"] == ["thin", "angle"]  # the mesh's extras.targetNames (kept by the plugin)
     assert changed(shots["morphed"], shots["rest"]) > 0.01
     assert changed(shots["morphed-normal"], shots["morphed"]) > 0.0005
 

@@ -58,12 +58,15 @@ window.T = {
     const rest = [];  // the file's node transforms: the pose without an animation (as the previewer draws it)
     root.traverse((o) => rest.push([o, o.position.clone(), o.quaternion.clone(), o.scale.clone()]));
     state = { root, gltf, toon, outline, mixer, rest };
+    const loaded = meshesOf(root).map((m) => (m.morphTargetInfluences ? [...m.morphTargetInfluences] : []));
     this.pose({});
     this.frame(opts.view || {});
     return {
       meshes: meshesOf(root).map((m) => ({ name: m.name, skinned: Boolean(m.isSkinnedMesh),
         morphs: m.morphTargetInfluences ? m.morphTargetInfluences.length : 0,
-        morphChannels: Object.keys(m.geometry.morphAttributes) })),
+        morphChannels: Object.keys(m.geometry.morphAttributes),
+        morphNames: m.morphTargetDictionary ? Object.keys(m.morphTargetDictionary) : [],
+        morphWeights: loaded.shift() })),
       hulls: outline ? outline.hulls.length : 0,
       sources: outline ? outline.sources : [],
       animations: gltf.animations.map((a) => ({ name: a.name, duration: a.duration })),

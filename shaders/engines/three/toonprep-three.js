@@ -141,10 +141,7 @@ export class ToonprepLoaderPlugin {
         }
       });
     }
-    await Promise.all(pending);
-    for (const scene of gltf.scenes || [gltf.scene]) {
-      scene.traverse((object) => { if (object.geometry && object.updateMorphTargets) object.updateMorphTargets(); });
-    }
+    await Promise.all(pending); // the meshes keep GLTFLoader's morph weights and target names
   }
 
   async _loadChannelMorphs(geometry, primitive) {
