@@ -49,7 +49,9 @@ morph deltas, untouched) is kept in ``primitive.extras.toonprep["outline_normals
 ``...CHANNEL.target.T``) and put back, at its place among the attributes, when a later bake no longer writes that
 channel, or by :func:`remove`. What a run wrote is listed in ``primitive.extras.toonprep.outline_normals``; a rerun
 first undoes it (the same as :func:`remove` does for one primitive), so running twice gives the same file, and
-replacing a channel once authorises its later re-bakes.
+replacing a channel once authorises its later re-bakes. What other steps did since stays theirs: a generated NORMAL
+that an edit replaced (``outline_normals.generated.NORMAL`` names the one bake wrote), and a higher COLOR/TEXCOORD
+set (the set bake leaves below it becomes neutral: white, zeros).
 """
 
 from __future__ import annotations
