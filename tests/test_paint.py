@@ -436,98 +436,19 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, arg
     assert not (tmp_path / "in.toon.glb").exists()
 
 
-def _vtk_offscreen_or_skip() -> None:
-    """Skip (fail under TOONPREP_REQUIRE_GL=1) when VTK cannot render offscreen: probed with plain pyvista."""
-    from toonprep.paint import has_display
-
-    problem = None
-    try:
-        if not has_display():
-            os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-        import pyvista as pv
-
-        plotter = pv.Plotter(off_screen=True, window_size=(64, 64))
-        plotter.add_mesh(pv.Sphere(), color="red")
-        image = plotter.screenshot(return_img=True)
-        plotter.close()
-        if len(np.unique(image.reshape(-1, 3), axis=0)) < 2:
-            problem = "VTK rendered an empty image offscreen"
-    except Exception as err:  # no OpenGL context, no pyvista
-        problem = f"VTK cannot render offscreen: {err}"
-    if problem is not None:
-        if os.environ.get("TOONPREP_REQUIRE_GL") == "1":
-            pytest.fail(problem)
-        pytest.skip(problem)
-
-
-def _viewer_or_skip(session, brush, **kw):
-    from toonprep.paint import PaintViewer
-
-    _vtk_offscreen_or_skip()
-    viewer = PaintViewer(session, brush, off_screen=True, size=(320, 240), **kw)
-    return viewer, viewer.screenshot()
-
-
-def test_offscreen_window_paints_and_its_picture_changes(tmp_path):
-    session = PaintSession(sphere_document(rotation=[0.0, 0.0, 0.0, 1.0]))
-    viewer, before = _viewer_or_skip(session, Brush("toward", 0.5, 1.0), direction_mode="light")
-    assert before.shape == (240, 320, 3)
-    # Picking at the window centre hits the sphere on the side facing the camera.
-    assert viewer.press(160, 120)
-    for x in range(160, 200, 4):
-        viewer.drag(x, 120)
-    viewer.release()
-    (stroke,) = session.strokes
-    assert len(stroke.points) >= 2
-    hit = np.asarray(stroke.points[0])
-    camera = np.asarray(viewer.plotter.camera.position)
-    assert abs(np.linalg.norm(hit) - 1.0) < 0.02 and np.dot(hit, camera) > 0
-    after = viewer.screenshot()
-    assert (np.abs(after.astype(int) - before.astype(int)).sum(axis=2) > 30).sum() > 50
-    viewer.key("z")
-    assert np.array_equal(session.normals, session.original_normals)
-    viewer.key("5")
-    assert viewer.brush.kind == "mask" and viewer.display == "mask"
-    mask_view = viewer.screenshot()
-    vertex = session.positions[np.argmin(np.linalg.norm(session.positions - hit, axis=1))]
-    viewer.paint_at(vertex)
-    assert session.mask("color.a").min() == 1.0  # value 1 over the default 1: nothing to see
-    viewer.key("i")
-    viewer.paint_at(vertex)
-    assert session.mask("color.a").min() == 0.0
-    assert (viewer.screenshot() != mask_view).any()
-    for name in ("bracketright", "comma", "d", "k", "c", "n", "l", "y", "h", "r"):
-        viewer.key(name)
-    assert viewer.brush.radius == pytest.approx(0.625) and viewer.brush.strength == pytest.approx(0.95)
-    # The same through VTK's event loop: a drag that starts on the surface paints, one off it turns the camera.
-    interactor = viewer.plotter.iren.interactor
-    strokes = len(session.strokes)
-    for event, x in (("LeftButtonPressEvent", 160), ("MouseMoveEvent", 190), ("LeftButtonReleaseEvent", 190)):
-        interactor.SetEventInformation(x, 120)
-        interactor.InvokeEvent(event)
-    assert len(session.strokes) == strokes + 1
-    camera = viewer.plotter.camera.position
-    for event, x in (("LeftButtonPressEvent", 5), ("MouseMoveEvent", 60), ("LeftButtonReleaseEvent", 60)):
-        interactor.SetEventInformation(x, 5)
-        interactor.InvokeEvent(event)
-    assert len(session.strokes) == strokes + 1 and viewer.plotter.camera.position != camera
-    interactor.SetKeySym("z")
-    interactor.InvokeEvent("KeyPressEvent")
-    assert len(session.strokes) == strokes
-    viewer.close()
-
-
-def test_cli_screenshot_after_replay(tmp_path):
+def test_cli_screenshot_after_replay(tmp_path, renderer):
     path = tmp_path / "in.glb"
     sphere_document().save(path)
     strokes = tmp_path / "s.json"
     save_strokes(strokes, [Stroke(Brush("toward", 0.6, 1.0, (1.0, 0.0, 0.0)), ((0.0, 0.5, 0.86),))])
-    _vtk_offscreen_or_skip()
-    png = tmp_path / "view.png"
+    png, plain = tmp_path / "view.png", tmp_path / "plain.png"
     assert main(["paint", str(path), "--strokes", str(strokes), "--screenshot", str(png), "--size", "200x150"]) == 0
+    assert main(["paint", str(path), "--screenshot", str(plain), "--size", "200x150"]) == 0
     from PIL import Image
 
-    assert Image.open(png).size == (200, 150) and (tmp_path / "in.toon.glb").exists()
+    painted, unpainted = (np.asarray(Image.open(p).convert("RGB")).astype(int) for p in (png, plain))
+    assert painted.shape == (150, 200, 3) and (tmp_path / "in.toon.glb").exists()
+    assert (np.abs(painted - unpainted).sum(axis=2) > 30).sum() > 50  # the stroke shows in the picture
 
 
 def test_corpus_models_paint_validate_and_keep_everything_else(tmp_path):
@@ -564,30 +485,48 @@ def test_corpus_models_paint_validate_and_keep_everything_else(tmp_path):
                 assert np.isfinite(normals).all()
 
 
-def test_cli_window_session_saves_records_and_replays(tmp_path, monkeypatch):
-    from toonprep import paint
+def big_quad_document():
+    """One 10 x 10 square of two triangles in the XY plane, normals +Z: faces far larger than a brush."""
+    doc = new_document("big quad")
+    positions = np.array([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0]], dtype=np.float32)
+    normals = np.tile(np.array([[0.0, 0.0, 1.0]], dtype=np.float32), (4, 1))
+    add_mesh(doc, "Quad", {"POSITION": positions, "NORMAL": normals}, np.array([[0, 1, 2], [0, 2, 3]]))
+    return doc
 
-    path = tmp_path / "in.glb"
-    sphere_document(**trs_node()).save(path)
-    _vtk_offscreen_or_skip()
 
-    class Window(paint.PaintViewer):  # the real window, offscreen, with a scripted user
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **{**kwargs, "off_screen": True})
+def test_a_dab_inside_a_face_larger_than_the_brush_turns_that_face_corners():
+    session = PaintSession(big_quad_document())
+    point = (1.0, -3.0, 0.0)  # inside triangle 0 (0, 1, 2), no vertex within the radius
+    rows = session.apply(Stroke(Brush("toward", 0.5, 1.0, (1.0, 0.0, 0.0)), (point,)))
+    assert sorted(rows.tolist()) == [0, 1, 2]
+    # Weights = strength x the point's barycentric coordinates in the triangle (oracle: solved here directly).
+    a, b, c = session.positions[[0, 1, 2]]
+    bary = np.linalg.lstsq(np.column_stack([a - c, b - c]), np.asarray(point) - c, rcond=None)[0]
+    weights_here = np.array([bary[0], bary[1], 1.0 - bary.sum()])
+    expected = turn(session.original_normals[[0, 1, 2]], np.array([1.0, 0.0, 0.0]), weights_here)
+    np.testing.assert_allclose(session.normals[[0, 1, 2]], expected, atol=1e-9)
+    assert np.array_equal(session.normals[3], session.original_normals[3])
+    # Farther than the radius from every triangle: nothing.
+    assert session.apply(Stroke(Brush("toward", 0.5, 1.0, (1.0, 0.0, 0.0)), ((0.0, 0.0, 3.0),))).size == 0
 
-        def show(self):
-            rows = self.session.positions
-            self.paint_at(rows[0])
-            self.key("s")  # saves and records
-            self.key("5")
-            self.paint_at(rows[30])  # unsaved when the window closes: saved then
 
-    monkeypatch.setattr(paint, "PaintViewer", Window)
-    monkeypatch.setattr(paint, "has_display", lambda: True)
-    out, record = tmp_path / "out.glb", tmp_path / "session.json"
-    assert main(["paint", str(path), "-o", str(out), "--record", str(record), "--value", "0", "-q"]) == 0
-    strokes = load_strokes(record, Brush())
-    assert [s.brush.kind for s in strokes] == ["toward", "mask"]
-    replay = tmp_path / "replay.glb"
-    assert main(["paint", str(path), "-o", str(replay), "--strokes", str(record), "-q"]) == 0
-    assert replay.read_bytes() == out.read_bytes()
+def test_the_default_mask_value_shows_on_a_new_channel():
+    session = PaintSession(sphere_document())
+    brush = Brush("mask", 0.5, 1.0)
+    assert brush.value == 0.0
+    session.apply(Stroke(brush, ((0.0, 1.0, 0.0),)))
+    assert session.mask("color.a")[0] == 0.0 and session.mask("color.a").max() == 1.0
+
+
+def test_summary_counts_the_primitives_each_channel_is_in(tmp_path, capsys):
+    doc = sphere_document()
+    positions, normals, tris = uv_sphere()
+    add_mesh(doc, "Far", {"POSITION": positions + np.float32(10), "NORMAL": normals}, tris)
+    path = tmp_path / "two.glb"
+    doc.save(path)
+    strokes = tmp_path / "s.json"
+    save_strokes(strokes, [Stroke(Brush("mask", 0.5, 1.0), ((0.0, 1.0, 0.0),)),
+                           Stroke(Brush("toward", 0.5, 1.0, (1.0, 0.0, 0.0)), ((10.0, 11.0, 10.0),))])
+    assert main(["paint", str(path), "--strokes", str(strokes)]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if "stroke(s)" in x][0]
+    assert "normals of" in line and "in 1 primitive(s); COLOR_0 of" in line and line.endswith("in 1 primitive(s)")

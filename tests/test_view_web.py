@@ -223,7 +223,7 @@ def test_export_writes_a_static_site_that_loads(tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["MODEL"], "view: the desktop viewer window is not available yet; use 'toonprep view --web INPUT'"),
+    (["MODEL"], "--no-open go(es) with --web"),  # the desktop window refuses the page's options
     (["--web", "missing.glb"], "cannot read 'missing.glb'"),
     (["--web", "NOTGLTF"], "is not a glTF file"),
     (["--web", "MODEL", "--three", "EMPTY"], "is not a three.js package folder"),

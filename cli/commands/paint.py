@@ -1,4 +1,5 @@
-"""toonprep paint: paint normals and vertex masks by hand in a pyvista window, or replay strokes without one."""
+"""toonprep paint: paint normals and vertex masks by hand in the toon window (view's, plus a brush), or replay strokes
+without one."""
 
 from __future__ import annotations
 
@@ -9,10 +10,11 @@ from typing import Any
 NAME = "paint"
 SUMMARY = "paint lighting normals and vertex-colour masks in a window, or replay a strokes file without one"
 EXAMPLES = """
-toonprep paint hero.glb                                  # window; s saves hero.toon.glb, closing saves too
+toonprep paint hero.glb                                  # window; s saves hero.toon.glb, q (closing) saves too
+toonprep paint hero.glb --recover                        # first replay the strokes an unsaved session autosaved
 toonprep paint hero.glb --record face.strokes.json       # ... and writes the strokes for replay
 toonprep paint hero.glb -o hero.paint.glb --strokes face.strokes.json     # headless replay (pipelines, CI)
-toonprep paint hero.glb --brush mask --mask-channel color.a --value 0.3   # paint outline width into COLOR_0.a
+toonprep paint hero.glb --brush mask --mask-channel color.a --value 0.3   # outline width 0.3 into COLOR_0.a
 toonprep paint hero.glb --brush toward --direction 0,1,0 --keep-sharp --radius 0.03 --strength 0.4
 toonprep paint hero.glb --strokes face.strokes.json --screenshot check.png --size 800x600
 """
@@ -27,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="apply the strokes in this JSON file with no window, then write the output")
     files.add_argument("--record", type=Path, metavar="FILE",
                        help="window: write the session's strokes to this JSON file whenever the output is saved")
+    files.add_argument("--recover", action="store_true",
+                       help="window: start by replaying the autosaved strokes of a session that ended unsaved "
+                            "(OUTPUT.paint-recovery.json, written after every stroke)")
     files.add_argument("--screenshot", type=Path, metavar="PNG",
                        help="no window: render the view (after --strokes, if given) offscreen to this PNG")
     brush = parser.add_argument_group("brush (the window's starting settings; defaults for strokes that omit them)")
@@ -40,8 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="toward: the viewer (window only), the light, or a world direction (default view)")
     brush.add_argument("--mask-channel", default="color.a", metavar="CHANNEL",
                        help="mask: color.r|g|b|a, color_N.r|g|b|a or a custom SCALAR _NAME (default color.a)")
-    brush.add_argument("--value", type=float, default=1.0, metavar="V",
-                       help="mask: the value painted, 0..1 (default 1)")
+    brush.add_argument("--value", type=float, default=0.0, metavar="V",
+                       help="mask: the value painted, 0..1 (default 0; a new mask starts at the neutral 1)")
     brush.add_argument("--keep-sharp", action="store_true",
                        help="hard edges keep their crease (split normals turn together; smooth stays in smooth groups)")
     view = parser.add_argument_group("view")
@@ -75,15 +80,26 @@ def _direction(text: str, light: tuple[float, ...] | None) -> tuple[str, tuple[f
     return "axis", parse_floats(text, 3, "--direction")
 
 
+def recovery_path(output: Path) -> Path:
+    """Where the window autosaves the session's strokes after every stroke: beside the output."""
+    return output.with_name(output.name + ".paint-recovery.json")
+
+
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
-    from toonprep.errors import ToonprepError, require
+    import signal
+
     from toonprep import paint
+    from toonprep.errors import ToonprepError, require
+    from toonprep.preview.renderer import RenderOptions
+    from toonprep.window import ViewState, display_problem
 
     from ..common import load_document, output_path, parse_floats, save_document
 
     headless = args.strokes is not None or args.screenshot is not None
     require(args.record is None or not headless,
             "--record records a session in the window: it does not go with --strokes or --screenshot")
+    require(not (args.recover and headless), "--recover replays an autosaved window session: not with --strokes "
+                                             "or --screenshot")
     require(args.screenshot is None or args.screenshot.suffix.lower() == ".png",
             f"--screenshot must be a .png file, not {str(args.screenshot)!r}")
     size = _size(args.size)
@@ -93,11 +109,14 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         args.camera, 3 if args.camera.count(",") == 2 else 2, "--camera AZ,EL[,DIST]"
     )
     focus = parse_floats(args.focus, 3, "--focus") if args.focus is not None else None
-    if not headless and not paint.has_display():
-        raise ToonprepError("paint opens a window and there is no display (DISPLAY is not set); "
-                            "replay a strokes file without one: --strokes FILE")
-    if args.strokes is not None or not headless:
-        output_path(args)  # refuse a bad -o/--in-place before any work
+    require(args.bands is None or args.bands >= 1, f"--bands must be a whole number >= 1, got {args.bands}")
+    if not headless:
+        problem = display_problem()
+        if problem is not None:
+            raise ToonprepError(f"paint opens a window and {problem}; replay a strokes file without one: "
+                                "--strokes FILE")
+    output = output_path(args) if args.strokes is not None or not headless else None  # a bad -o: before any work
+    recovery = recovery_path(output) if output is not None and not headless else None
     doc = load_document(args, ui)
     session = paint.PaintSession(doc)
     for note in session.notes:
@@ -112,6 +131,12 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         keep_sharp=args.keep_sharp,
     )
     summary: dict[str, Any] = {"input": str(args.input), "output": None, "strokes": 0, "dabs": 0, "primitives": []}
+    defaults = RenderOptions()
+    options = RenderOptions(size=size, light_direction=light or defaults.light_direction,
+                            bands=args.bands or defaults.bands, background=(0.18, 0.19, 0.22, 1.0))
+    state = ViewState(*(camera or (30.0, 20.0))[:2], camera[2] if camera is not None and len(camera) == 3 else None)
+    if focus is not None:
+        state.pan = tuple(float(f - c) for f, c in zip(focus, _scene_centre(session), strict=True))
 
     def save() -> str:
         report = session.write()
@@ -121,46 +146,88 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
             paint.save_strokes(args.record, session.strokes)
             summary["record"] = str(args.record)
             ui.info(str(args.record))
+        if recovery is not None:
+            recovery.unlink(missing_ok=True)
         _tell(ui, report)
         return f"saved {target.name}"
 
-    def viewer(off_screen: bool) -> paint.PaintViewer:
-        return paint.PaintViewer(session, brush, light=light, bands=args.bands, direction_mode=direction_mode,
-                                 camera=camera, focus=focus, size=size, show_help=not off_screen,
-                                 off_screen=off_screen, on_save=save)
-
-    if not headless:
-        window = viewer(off_screen=False)
-        window.show()
-        if session.dirty:
+    if headless:
+        if args.strokes is not None:
+            for stroke in paint.load_strokes(args.strokes, brush):
+                session.apply(stroke)
             save()
-        elif summary["output"] is None:
-            ui.info("nothing painted: no file written")
-        return summary
-    if args.strokes is not None:
-        for stroke in paint.load_strokes(args.strokes, brush):
-            session.apply(stroke)
-        save()
-    if args.screenshot is not None:
-        from toonprep.gltf import write_atomic
-        from toonprep.preview.images import encode_png
+        if args.screenshot is not None:
+            from toonprep.gltf import write_atomic
+            from toonprep.paint.window import paint_picture
+            from toonprep.preview.images import encode_png
 
-        picture = viewer(off_screen=True)
-        image = picture.screenshot()
-        picture.close()
-        write_atomic(args.screenshot, encode_png(image))
-        summary["screenshot"] = str(args.screenshot)
-        ui.info(str(args.screenshot))
+            write_atomic(args.screenshot, encode_png(paint_picture(session, options, state)))
+            summary["screenshot"] = str(args.screenshot)
+            ui.info(str(args.screenshot))
+        return summary
+
+    assert recovery is not None
+    if recovery.exists():
+        if args.recover:
+            strokes = paint.load_strokes(recovery, brush)
+            for stroke in strokes:
+                session.apply(stroke)
+            ui.info(f"recovered {len(strokes)} stroke(s) from {recovery}")
+        else:
+            ui.warn(f"{recovery} holds the strokes of a session that ended unsaved: --recover replays them "
+                    "(painting without it replaces the file)")
+    interrupted: list[bool] = []
+
+    def autosave() -> None:
+        paint.save_strokes(recovery, session.strokes)
+
+    def closed() -> None:
+        if session.dirty and not interrupted:
+            save()
+
+    from toonprep.paint.window import PaintWindow
+
+    window = PaintWindow(session, brush, options, state, direction_mode=direction_mode,
+                         label=args.input.name, path=args.input, on_save=save, on_stroke=autosave,
+                         on_close=closed, echo=ui.info)
+
+    def stop(*_: Any) -> None:  # Ctrl+C: close without saving; the autosave keeps every finished stroke
+        interrupted.append(True)
+        window.close()
+
+    previous = signal.signal(signal.SIGINT, stop)
+    try:
+        window.run()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    summary["dab_ms_median"] = round(1000 * float(_median(window.dab_times)), 2) if window.dab_times else None
+    if interrupted:
+        ui.warn(f"interrupted: nothing saved; {recovery} holds the finished strokes (--recover)")
+    elif summary["output"] is None:
+        ui.info("nothing painted: no file written")
     return summary
 
 
+def _median(values: list[float]) -> float:
+    import statistics
+
+    return statistics.median(values)
+
+
+def _scene_centre(session: Any) -> tuple[float, float, float]:
+    """Where the window's camera looks by default (the scene's bounding-sphere centre, as the renderer frames it)."""
+    from toonprep.preview.camera import bounding_sphere
+
+    return tuple(float(v) for v in bounding_sphere(session.positions)[0])  # type: ignore[return-value]
+
+
 def _tell(ui: Any, report: dict[str, Any]) -> None:
-    normals = sum(p["normals"] for p in report["primitives"])
-    channels = sorted({name for p in report["primitives"] for name in p["channels"]})
-    ui.info(
-        f"{report['strokes']} stroke(s), {report['dabs']} dab(s): normals of {normals} vertices"
-        + (f", {', '.join(channels)}" if channels else "")
-        + f" in {len(report['primitives'])} primitive(s)"
-    )
-    for p in report["primitives"]:
+    prims = report["primitives"]
+    normals = [p for p in prims if p["normals"]]
+    parts = [f"normals of {sum(p['normals'] for p in normals)} vertices in {len(normals)} primitive(s)"]
+    for name in sorted({name for p in prims for name in p["channels"]}):
+        holding = [p for p in prims if name in p["channels"]]
+        parts.append(f"{name} of {sum(p['channels'][name] for p in holding)} vertices in {len(holding)} primitive(s)")
+    ui.info(f"{report['strokes']} stroke(s), {report['dabs']} dab(s): " + "; ".join(parts))
+    for p in prims:
         ui.detail(f"{p['label']}: {p['normals']} normals, channels {p['channels'] or 'none'}")

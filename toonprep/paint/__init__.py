@@ -1,5 +1,8 @@
-"""Painting lighting normals and vertex masks: the session and brushes (:mod:`toonprep.paint.session`, numpy and
-scipy only), stroke files, and the window (:mod:`toonprep.paint.window`, which needs a display).
+"""Painting lighting normals and vertex masks.
+
+* :mod:`toonprep.paint.session`: the session, the brush kernels and stroke files (numpy and scipy only, no UI);
+* :mod:`toonprep.paint.pick`: screen rays, ray picking and arc-length dab spacing (numpy only);
+* :mod:`toonprep.paint.window`: the window, :class:`toonprep.window.ToonWindow` (``view``'s) plus a brush.
 
 Everything public is re-exported here: ``from toonprep.paint import Brush, PaintSession, Stroke``.
 """
@@ -8,15 +11,12 @@ from toonprep.paint.session import (
     BRUSHES,
     DEFAULT_CHANNEL,
     DIRECTION_MODES,
-    KEYS,
     PAINT_MASKS,
     Brush,
     PaintSession,
-    PaintViewer,
     Part,
     Stroke,
     channel_name,
-    has_display,
     load_strokes,
     parse_channel,
     save_strokes,
@@ -25,7 +25,7 @@ from toonprep.paint.session import (
 )
 
 __all__ = [
-    "BRUSHES", "DEFAULT_CHANNEL", "DIRECTION_MODES", "KEYS", "PAINT_MASKS", "Brush", "PaintSession", "PaintViewer",
-    "Part", "Stroke", "channel_name", "has_display", "load_strokes", "parse_channel", "save_strokes",
+    "BRUSHES", "DEFAULT_CHANNEL", "DIRECTION_MODES", "PAINT_MASKS", "Brush", "PaintSession", "Part", "Stroke",
+    "channel_name", "load_strokes", "parse_channel", "save_strokes",
     "strokes_from_json", "strokes_to_json",
 ]

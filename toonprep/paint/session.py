@@ -55,10 +55,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import sys
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -74,6 +72,8 @@ BRUSHES = ("toward", "smooth", "flatten", "reset", "mask")
 DEFAULT_CHANNEL = "color.a"
 STROKES_FORMAT = "toonprep-strokes"
 STROKES_VERSION = 1
+#: Direction modes of the toward brush in the window (``d`` cycles them): toward the viewer, the light, or an axis.
+DIRECTION_MODES = ("view", "light", "+x", "-x", "+y", "-y", "+z", "-z")
 #: Default brush radius as a fraction of the scene's bounding radius.
 DEFAULT_RADIUS_FRACTION = 0.06
 _COMPONENTS = "rgba"
@@ -130,7 +130,8 @@ class Brush:
     ``kind`` one of :data:`BRUSHES`; ``radius`` world units > 0; ``strength`` in [0, 1]; ``direction`` the world
     direction of ``toward`` (normalised here unless its length is within 1e-12 of 1; ``None`` = not chosen yet);
     ``channel`` and ``value`` (in [0, 1]) the mask brush's channel (:func:`parse_channel`, stored canonically) and
-    value; ``keep_sharp`` as in the module docstring.
+    value (default 0: a mask starts at the neutral 1, so the first stroke shows); ``keep_sharp`` as in the module
+    docstring.
     """
 
     kind: str = "toward"
@@ -138,7 +139,7 @@ class Brush:
     strength: float = 0.5
     direction: tuple[float, float, float] | None = None
     channel: str = DEFAULT_CHANNEL
-    value: float = 1.0
+    value: float = 0.0
     keep_sharp: bool = False
 
     def __post_init__(self) -> None:
@@ -339,6 +340,37 @@ def _graph(units: np.ndarray, count: int, triangles: np.ndarray) -> tuple[np.nda
     return graph.indptr.astype(np.int64), graph.indices.astype(np.int64)
 
 
+def _closest_on_triangles(point: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each triangle (k, 3, 3), the barycentric coordinates (k, 3) of its point nearest ``point`` (the
+    projection onto its plane, clamped into the triangle by the nearest point of its edges when outside) and that
+    point (k, 3)."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    e1, e2 = b - a, c - a
+    normal = np.cross(e1, e2)
+    area2 = np.einsum("ij,ij->i", normal, normal)
+    safe = np.where(area2 > 0, area2, 1.0)
+    rel = point - a
+    v = np.einsum("ij,ij->i", np.cross(rel, e2), normal) / safe
+    w = np.einsum("ij,ij->i", np.cross(e1, rel), normal) / safe
+    bary = np.column_stack([1.0 - v - w, v, w])
+    outside = (bary < 0).any(axis=1) | (area2 <= 0)
+    if outside.any():  # the nearest point of the three edges
+        best = np.full((int(outside.sum()), 3), np.nan)
+        best_d = np.full(len(best), np.inf)
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            p, q = corners[outside, i], corners[outside, j]
+            edge = q - p
+            length2 = np.einsum("ij,ij->i", edge, edge)
+            t = np.clip(np.einsum("ij,ij->i", point - p, edge) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+            d = np.linalg.norm(p + t[:, None] * edge - point, axis=1)
+            closer = d < best_d
+            coords = np.zeros((len(t), 3))
+            coords[:, i], coords[:, j] = 1.0 - t, t
+            best[closer], best_d[closer] = coords[closer], d[closer]
+        bary[outside] = best
+    return bary, np.einsum("kj,kjd->kd", bary, corners)
+
+
 def _perpendicular(vectors: np.ndarray) -> np.ndarray:
     """A unit vector perpendicular to each unit row."""
     axis = np.eye(3)[np.argmin(np.abs(vectors), axis=1)]
@@ -481,6 +513,7 @@ class PaintSession:
         self._channels: dict[str, _Channel] = {}
         self._attributes: dict[tuple[tuple[int, int], str], tuple[np.ndarray | None, dict[str, Any]]] = {}
         self._tree = cKDTree(self.positions, balanced_tree=False, compact_nodes=False)  # builds 2x faster
+        self._centroids: Any = None  # triangle centroids' tree, built on the first dab that needs it
         self.center, self.bound_radius = bounding_sphere(self.positions)
         self._undo: list[tuple[Stroke, list[_Change]]] = []
         self._redo: list[Stroke] = []
@@ -621,15 +654,15 @@ class PaintSession:
     # ------------------------------------------------------------------------------------------------ brushes
     def _dab(self, brush: Brush, point: np.ndarray) -> _Change | None:
         rows = np.asarray(self._tree.query_ball_point(point, brush.radius, return_sorted=True), dtype=np.int64)
-        if rows.size == 0:
-            return None
         d2 = np.square(self.positions[rows] - point).sum(axis=1)
         falloff = np.maximum(1.0 - d2 / (brush.radius * brush.radius), 0.0)
         weight = brush.strength * falloff * falloff
         inside = weight > 0.0
         rows, weight = rows[inside], weight[inside]
         if rows.size == 0:
-            return None
+            rows, weight = self._face_corners(point, brush)
+            if rows.size == 0:
+                return None
         if brush.kind == "mask":
             return self._mask_dab(brush, rows, weight)
         new = self._brushed(brush, rows, weight)
@@ -646,6 +679,29 @@ class PaintSession:
                                                      objects))
         self.normals[affected] = values
         return change
+
+    def _face_corners(self, point: np.ndarray, brush: Brush) -> tuple[np.ndarray, np.ndarray]:
+        """A dab with no vertex under the brush (inside a face larger than the brush): the corners of the triangle
+        nearest the point (among those of the 8 nearest centroids), weighted ``strength`` times the point's
+        barycentric coordinates, so the face's shading changes. Empty when the point is farther than the radius
+        from that triangle."""
+        if self._centroids is None:
+            from scipy.spatial import cKDTree
+
+            self._centroids = cKDTree(self.positions[self.triangles].mean(axis=1))
+        count = min(8, len(self.triangles))
+        _, nearest = self._centroids.query(point, k=count)
+        nearest = np.atleast_1d(nearest)
+        corners = self.positions[self.triangles[nearest]]  # (k, 3, 3)
+        bary, closest = _closest_on_triangles(point, corners)
+        distance = np.linalg.norm(closest - point, axis=1)
+        best = int(np.argmin(distance))
+        if distance[best] > brush.radius:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        rows, order = np.unique(self.triangles[nearest[best]], return_index=True)
+        weight = brush.strength * bary[best][order]
+        keep = weight > 0.0
+        return rows[keep].astype(np.int64), weight[keep]
 
     def _brushed(self, brush: Brush, rows: np.ndarray, weight: np.ndarray) -> np.ndarray | None:
         """New normals (k, 3) for ``rows`` under ``weight``; None when the brush has no direction here."""
@@ -840,391 +896,3 @@ class PaintSession:
             "dabs": sum(len(s.points) for s in strokes),
             "primitives": list(written.values()),
         }
-
-
-# --------------------------------------------------------------------------------------------------- the window
-def has_display() -> bool:
-    """Whether a window can open: on Linux and the BSDs an X11 or Wayland display must be named; elsewhere yes."""
-    if sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
-
-
-#: Direction modes of the toward brush, cycled with ``d``: toward the viewer, the light, or an axis.
-DIRECTION_MODES = ("view", "light", "+x", "-x", "+y", "-y", "+z", "-z")
-_AXES = {f"{sign}{axis}": tuple(float(s * (i == k)) for k in range(3))
-         for i, axis in enumerate("xyz") for sign, s in (("+", 1), ("-", -1))}
-#: Keys of the window and what they do (``KeySym`` names, as VTK reports them).
-KEYS = {
-    "1": "brush toward", "2": "brush smooth", "3": "brush flatten", "4": "brush reset", "5": "brush mask",
-    "bracketleft": "radius / 1.25", "bracketright": "radius x 1.25",
-    "comma": "strength - 0.05", "period": "strength + 0.05",
-    "d": "toward: next direction (view, light, axes)", "k": "keep sharp on/off", "i": "mask: value -> 1 - value",
-    "c": "show toon shading / the mask channel", "n": "normals on/off", "l": "light from the camera",
-    "z": "undo", "y": "redo", "s": "save", "r": "reset the camera", "h": "help on/off", "q": "close (saves changes)",
-}
-_KEY_LABELS = {"bracketleft": "[", "bracketright": "]", "comma": ",", "period": "."}
-_LUT_SIZE = 4096  # colour-table entries shared by the material slots
-_SPACING = 0.25  # a drag dabs again after moving this fraction of the radius
-_BACKGROUND = "#2f3038"
-
-
-class PaintViewer:
-    """The pyvista window over a :class:`PaintSession`.
-
-    The mesh is drawn unlit with the toon look computed on the CPU from the current normals: the banded Lambert
-    ``max(ceil(I*B)/B, ambient)`` of ``I = max(N.L, 0)`` (``L`` the world ``light`` direction, toward the light;
-    ``light``, ``bands`` = B and ``ambient`` default to :class:`toonprep.preview.renderer.RenderOptions`'s),
-    times each material's base colour factor, looked up per pixel so band edges stay sharp; ``c`` shows the mask
-    channel instead. A left drag that starts on the surface paints one stroke (a dab each time the pointer moves
-    by a quarter radius); a drag that starts off the surface turns the camera. :data:`KEYS` lists the keys.
-
-    ``brush`` holds the starting settings (its ``direction`` is used when ``direction_mode`` is ``"axis"``);
-    ``direction_mode`` is one of :data:`DIRECTION_MODES` or ``"axis"``. The camera starts as ``toonprep preview``'s:
-    ``camera`` = (azimuth, elevation[, distance]) in degrees and world units
-    (:func:`toonprep.preview.camera.orbit_camera`; default auto-framed), around ``focus`` (world; default the
-    scene's bounding-box centre). ``show_help`` starts with the key list shown. ``on_save`` is called by the ``s``
-    key and returns a message for the status line. With ``off_screen`` the plotter renders without a window (tests,
-    screenshots): drive it with :meth:`press` / :meth:`drag` / :meth:`release` (display pixels), :meth:`paint_at`
-    (a world point), :meth:`key` and :meth:`screenshot`.
-    """
-
-    def __init__(
-        self,
-        session: PaintSession,
-        brush: Brush,
-        *,
-        light: Sequence[float] | None = None,
-        bands: int | None = None,
-        ambient: float | None = None,
-        direction_mode: str = "view",
-        camera: Sequence[float] | None = None,
-        focus: Sequence[float] | None = None,
-        size: tuple[int, int] = (1024, 768),
-        show_help: bool = True,
-        off_screen: bool = False,
-        on_save: Callable[[], str] | None = None,
-    ):
-        if not has_display():
-            os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")  # no failed X11 attempt first
-        import pyvista as pv
-        from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
-        from vtkmodules.vtkInteractionStyle import vtkInteractorStyleTrackballCamera
-        from vtkmodules.vtkRenderingCore import vtkCellPicker
-
-        from toonprep.preview.camera import orbit_camera
-        from toonprep.preview.renderer import RenderOptions
-
-        defaults = RenderOptions()  # the same look as `toonprep preview` unless told
-        light = defaults.light_direction if light is None else light
-        bands = defaults.bands if bands is None else bands
-        ambient = defaults.ambient if ambient is None else ambient
-        require(isinstance(bands, int) and bands >= 1, f"bands must be a whole number >= 1, got {bands}")
-        require(direction_mode in DIRECTION_MODES or (direction_mode == "axis" and brush.direction is not None),
-                f"unknown direction mode {direction_mode!r}")
-        self.session = session
-        self.brush = brush
-        self.light = self._unit(light, "light direction")
-        self._modes = (["axis"] if direction_mode == "axis" else []) + list(DIRECTION_MODES)
-        self._axis = brush.direction
-        self._mode = self._modes.index(direction_mode)
-        self.display = "mask" if brush.kind == "mask" else "toon"
-        self._on_save = on_save
-        self._message = ""
-        self._painting = False
-        self._last_dab: np.ndarray | None = None
-        self._show_help = show_help
-
-        self._build_tables(pv, bands, ambient)
-        self.plotter = pv.Plotter(off_screen=off_screen, window_size=list(size), title="toonprep paint")
-        self.plotter.set_background(_BACKGROUND)
-        self._add_actors(pv)
-        self._picker = vtkCellPicker()  # on the mesh only, through a locator (positions never change)
-        self._locator = vtkStaticCellLocator()
-        self._locator.SetDataSet(self._mesh)
-        self._locator.BuildLocator()
-        self._picker.SetTolerance(0.0)
-        self._picker.AddLocator(self._locator)
-        self._picker.PickFromListOn()
-        self._picker.AddPickList(self.actor)
-        angles = tuple(camera) if camera is not None else ()
-        require(len(angles) in (0, 2, 3), "camera must be azimuth,elevation[,distance]")
-        start = orbit_camera(
-            session.center if focus is None else np.asarray(_finite_vector(focus, "camera focus")),
-            session.bound_radius,
-            *angles,
-            aspect=size[0] / size[1],
-        )
-        self.plotter.camera_position = [start.eye, start.target, start.up]
-        self.plotter.camera.view_angle = start.fov_y
-        self.plotter.reset_camera_clipping_range()
-        if self.plotter.iren is not None:
-            self._bind_events(vtkInteractorStyleTrackballCamera())
-        self.refresh()
-        if off_screen:
-            self.plotter.show(auto_close=False)  # the first render: picking needs it
-
-    # ------------------------------------------------------------------------------------------------ setup
-    def _build_tables(self, pv: Any, bands: int, ambient: float) -> None:
-        """Colour tables. Toon: one slot per material, the scalar is slot + lighting term, and each slot holds the
-        banded ramp times the material's base colour (sRGB). Mask: dark purple (0) to warm white (1)."""
-        from toonprep.ramp.bake import BandRamp, texel_centres
-        from toonprep.ramp.colorspace import linear_to_srgb
-
-        parts = self.session.parts
-        materials = [p.material for p in parts]
-        slots = sorted({m for m in materials if m is not None}) + [None]
-        self._slot = np.repeat([slots.index(m) for m in materials], [p.count for p in parts]).astype(np.float64)
-        self._per_slot = max(_LUT_SIZE // len(slots), 16)
-        grey = BandRamp(bands, ambient).sample(texel_centres(self._per_slot))
-        colours = np.concatenate([np.clip(grey * self._base_colour(m), 0.0, 1.0) for m in slots])
-        self._toon_lut = self._lookup_table(pv, linear_to_srgb(colours), len(slots))
-        ramp = np.linspace(0.0, 1.0, 256)[:, None]
-        mask_colours = (1.0 - ramp) * np.array([0.16, 0.05, 0.30]) + ramp * np.array([1.0, 0.93, 0.72])
-        self._mask_lut = self._lookup_table(pv, mask_colours, 1)
-
-    def _add_actors(self, pv: Any) -> None:
-        """The mesh (unlit, coloured through the table), normal lines, the brush cursor and the two text corners."""
-        session = self.session
-        mesh = pv.PolyData.from_regular_faces(session.positions, session.triangles)
-        mesh.point_data["shade"] = np.zeros(len(session.positions))
-        self.actor = self.plotter.add_mesh(mesh, scalars="shade", cmap=self._toon_lut, lighting=False,
-                                           interpolate_before_map=True, show_scalar_bar=False, name="mesh")
-        self._mesh = self.actor.mapper.dataset  # pyvista draws a copy: update that one
-        self._shade = self._mesh.point_data["shade"]
-        self._normal_length = 0.04 * session.bound_radius
-        n = len(session.positions)
-        lines = pv.PolyData(np.concatenate([session.positions, session.positions]),
-                            lines=np.column_stack([np.full(n, 2), np.arange(n), np.arange(n) + n]).reshape(-1))
-        self.normals_actor = self.plotter.add_mesh(lines, color="#4fb3ff", pickable=False, name="normals")
-        self.normals_actor.SetVisibility(False)
-        self._lines = self.normals_actor.mapper.dataset
-        cursor = pv.Sphere(radius=1.0, theta_resolution=24, phi_resolution=12)
-        self.cursor_actor = self.plotter.add_mesh(cursor, style="wireframe", color="#ffd166", opacity=0.5,
-                                                  pickable=False, lighting=False, name="cursor")
-        self.cursor_actor.SetVisibility(False)
-        self._status = self.plotter.add_text("", position="upper_left", font_size=10, color="white", name="status")
-        self._help = self.plotter.add_text("", position="lower_left", font_size=8, color="#c8c8d0", name="help")
-
-    def _bind_events(self, style: Any) -> None:
-        """Mouse and keys. The style's own handlers run only when an observer passes the event on to them."""
-        style.AddObserver("LeftButtonPressEvent", self._on_press)
-        style.AddObserver("MouseMoveEvent", self._on_move)
-        style.AddObserver("LeftButtonReleaseEvent", self._on_release)
-        style.AddObserver("CharEvent", lambda *_: None)  # VTK's own letter keys (wireframe, stereo...) stay off
-        self._style = style
-        self.plotter.iren.style = style
-        for name in KEYS:
-            if name != "q":  # pyvista closes the window on q
-                self.plotter.add_key_event(name, lambda name=name: self.key(name))
-
-    @staticmethod
-    def _unit(vector: Sequence[float], what: str) -> np.ndarray:
-        v = np.asarray(_finite_vector(vector, what))
-        require(bool(v.any()), f"{what} must not be the zero vector")
-        return v / np.linalg.norm(v)
-
-    def _base_colour(self, material: int | None) -> np.ndarray:
-        """Linear RGB base colour factor of a material (glTF default white)."""
-        if material is None:
-            return np.ones(3)
-        factor = self.session.doc.json["materials"][material].get("pbrMetallicRoughness", {}).get("baseColorFactor")
-        try:
-            return np.clip(np.asarray(factor, dtype=np.float64)[:3], 0.0, 1.0) if factor else np.ones(3)
-        except (TypeError, ValueError):
-            return np.ones(3)
-
-    @staticmethod
-    def _lookup_table(pv: Any, srgb: np.ndarray, slots: int) -> Any:
-        table = pv.LookupTable()
-        table.values = np.column_stack([np.rint(np.clip(srgb, 0, 1) * 255), np.full(len(srgb), 255)]).astype(np.uint8)
-        table.scalar_range = (0.0, float(slots))
-        return table
-
-    # ------------------------------------------------------------------------------------------------ display
-    def refresh(self, rows: np.ndarray | None = None) -> None:
-        """Recompute the shading (and normal lines) of ``rows`` (all when None) from the session; render."""
-        session = self.session
-        rows = np.arange(len(session.positions)) if rows is None else rows
-        if rows.size:
-            if self.display == "toon":
-                lit = np.clip(session.normals[rows] @ self.light, 0.0, 1.0)
-                half = 0.5 / self._per_slot  # stay inside the slot's first and last table entries
-                self._shade[rows] = self._slot[rows] + half + lit * (1.0 - 2.0 * half)
-            else:
-                self._shade[rows] = session.mask(self.brush.channel)[rows]
-            self._mesh.Modified()
-            if self.normals_actor.GetVisibility():
-                ends = session.positions[rows] + self._normal_length * session.normals[rows]
-                self._lines.points[len(session.positions) + rows] = ends
-                self._lines.Modified()
-        self._update_status()
-        self.plotter.render()
-
-    def _set_display(self, display: str) -> None:
-        if display == self.display:
-            return
-        self.display = display
-        self.actor.mapper.lookup_table = self._toon_lut if display == "toon" else self._mask_lut
-        self.actor.mapper.scalar_range = self.actor.mapper.lookup_table.scalar_range
-        self.refresh()
-
-    def _update_status(self) -> None:
-        b, s = self.brush, self.session
-        detail = {"toward": f" -> {self._modes[self._mode]}", "mask": f" {b.channel} = {b.value:.2f}"}.get(b.kind, "")
-        lines = [
-            f"brush {b.kind}{detail}   radius {b.radius:.4g}   strength {b.strength:.2f}"
-            f"   keep sharp {'on' if b.keep_sharp else 'off'}",
-            f"strokes {len(s.strokes)}   redo {s.redo_count}   showing {self.display}"
-            + ("   (unsaved)" if s.dirty else "") + (f"   {self._message}" if self._message else ""),
-        ]
-        help_text = "   ".join(f"{_KEY_LABELS.get(k, k)} {v}" for k, v in KEYS.items()) if self._show_help else ""
-        self._status.set_text("upper_left", "\n".join(lines))
-        self._help.set_text("lower_left", self._wrap(help_text))
-
-    @staticmethod
-    def _wrap(text: str, width: int = 110) -> str:
-        lines, line = [], ""
-        for item in text.split("   "):
-            if line and len(line) + len(item) + 3 > width:
-                lines.append(line)
-                line = item
-            else:
-                line = f"{line}   {item}" if line else item
-        return "\n".join(lines + [line] if line else lines)
-
-    def screenshot(self) -> np.ndarray:
-        """The window's image now: (H, W, 3) uint8 RGB."""
-        self.plotter.render()
-        return np.asarray(self.plotter.screenshot(return_img=True))
-
-    def show(self) -> None:
-        """Open the window and run it until it is closed (needs a display)."""
-        self.plotter.show()
-
-    def close(self) -> None:
-        self.plotter.close()
-
-    # ------------------------------------------------------------------------------------------------ painting
-    def pick(self, x: float, y: float) -> np.ndarray | None:
-        """The world point of the surface under display pixel (x, y) (origin bottom left), or None."""
-        hit = self._picker.Pick(x, y, 0.0, self.plotter.renderer) and self._picker.GetCellId() >= 0
-        return np.array(self._picker.GetPickPosition()) if hit else None
-
-    def _stroke_brush(self) -> Brush:
-        """The brush for a stroke starting now: the toward direction resolved from the direction mode."""
-        if self.brush.kind != "toward":
-            return self.brush
-        mode = self._modes[self._mode]
-        if mode == "view":
-            direction = -np.asarray(self.plotter.camera.direction)
-        elif mode == "light":
-            direction = self.light
-        else:
-            direction = np.asarray(self._axis if mode == "axis" else _AXES[mode])
-        return replace(self.brush, direction=tuple(float(v) for v in direction))
-
-    def press(self, x: float, y: float) -> bool:
-        """Left button down at display pixel (x, y): start a stroke when it is on the surface (returns True)."""
-        point = self.pick(x, y)
-        self._move_cursor(point)
-        if point is None:
-            return False
-        self.session.begin_stroke(self._stroke_brush())
-        self._painting = True
-        self._dab(point)
-        return True
-
-    def drag(self, x: float, y: float) -> None:
-        """Pointer moved to display pixel (x, y): move the brush cursor, and dab when painting and far enough."""
-        point = self.pick(x, y)
-        self._move_cursor(point)
-        if self._painting and point is not None:
-            if self._last_dab is None or np.linalg.norm(point - self._last_dab) >= _SPACING * self.brush.radius:
-                self._dab(point)
-        elif point is not None or self.cursor_actor.GetVisibility():
-            self.plotter.render()
-
-    def release(self) -> None:
-        """Left button up: finish the stroke."""
-        if self._painting:
-            self._painting = False
-            self._last_dab = None
-            self.session.end_stroke()
-            self._message = ""
-            self._update_status()
-            self.plotter.render()
-
-    def paint_at(self, point: Sequence[float]) -> np.ndarray:
-        """One stroke of a single dab at world ``point`` with the current brush; returns the rows changed."""
-        rows = self.session.apply(Stroke(self._stroke_brush(), (tuple(float(v) for v in point),)))
-        self.refresh(rows)
-        return rows
-
-    def _dab(self, point: np.ndarray) -> None:
-        self._last_dab = point
-        self.refresh(self.session.dab(point))
-
-    def _move_cursor(self, point: np.ndarray | None) -> None:
-        self.cursor_actor.SetVisibility(point is not None)
-        if point is not None:
-            self.cursor_actor.SetPosition(*point)
-            self.cursor_actor.SetScale(self.brush.radius)
-
-    def _on_press(self, *_: Any) -> None:
-        if not self.press(*self.plotter.iren.interactor.GetEventPosition()):
-            self._style.OnLeftButtonDown()
-
-    def _on_move(self, *_: Any) -> None:
-        position = self.plotter.iren.interactor.GetEventPosition()
-        if not self._painting:
-            self._style.OnMouseMove()
-        if self._painting or self._style.GetState() == 0:  # not turning the camera: the brush follows the pointer
-            self.drag(*position)
-
-    def _on_release(self, *_: Any) -> None:
-        if self._painting:
-            self.release()
-        else:
-            self._style.OnLeftButtonUp()
-
-    # ------------------------------------------------------------------------------------------------ keys
-    def key(self, name: str) -> None:
-        """Do what key ``name`` (a :data:`KEYS` name) does."""
-        b, session = self.brush, self.session
-        rows = None
-        if name in "12345" and len(name) == 1:
-            self.brush = replace(b, kind=BRUSHES[int(name) - 1])
-            self._set_display("mask" if self.brush.kind == "mask" else "toon")
-        elif name in ("bracketleft", "bracketright"):
-            self.brush = replace(b, radius=b.radius * (1.25 if name == "bracketright" else 0.8))
-        elif name in ("comma", "period"):
-            step = 0.05 if name == "period" else -0.05
-            self.brush = replace(b, strength=float(np.clip(round(b.strength + step, 2), 0.05, 1.0)))
-        elif name == "d":
-            self._mode = (self._mode + 1) % len(self._modes)
-        elif name == "k":
-            self.brush = replace(b, keep_sharp=not b.keep_sharp)
-        elif name == "i":
-            self.brush = replace(b, value=1.0 - b.value)
-        elif name == "c":
-            self._set_display("mask" if self.display == "toon" else "toon")
-        elif name == "n":
-            self.normals_actor.SetVisibility(not self.normals_actor.GetVisibility())
-            rows = np.arange(len(session.positions))
-        elif name == "l":
-            self.light = -np.asarray(self.plotter.camera.direction)
-            rows = np.arange(len(session.positions))
-        elif name in ("z", "y"):
-            rows = session.undo() if name == "z" else session.redo()
-            self._message = "" if rows is not None else f"nothing to {'undo' if name == 'z' else 'redo'}"
-        elif name == "s":
-            try:
-                self._message = self._on_save() if self._on_save is not None else "no output to save to"
-            except ToonprepError as err:  # shown in the window: an exception in a VTK callback would be lost
-                self._message = f"not saved: {err}"
-        elif name == "r":
-            self.plotter.reset_camera()
-        elif name == "h":
-            self._show_help = not self._show_help
-        self.refresh(rows if rows is not None else np.zeros(0, dtype=np.int64))

@@ -204,6 +204,8 @@ class _GpuItem:
     alpha_cutoff: float
     double_sided: bool
     flat: bool
+    #: the vertex buffers by attribute name ("in_normal", "in_color", ...): a viewer rewrites them in place
+    buffers: dict[str, moderngl.Buffer] = field(default_factory=dict)
 
 
 @dataclass(eq=False)
@@ -482,6 +484,7 @@ class Renderer:
             alpha_cutoff=-1.0 if item.alpha_cutoff is None else float(item.alpha_cutoff),
             double_sided=bool(item.double_sided),
             flat=item.normals is None,
+            buffers={name: buffer for name, (buffer, _) in streams.items()},
         )
 
     def _texture(self, scene: GpuScene, image: np.ndarray) -> moderngl.Texture:
