@@ -553,7 +553,9 @@ def missing_normals(positions: np.ndarray, triangles: np.ndarray) -> tuple[np.nd
     return normals, _NORMAL_NOTES[flat]
 
 
-def _generated_normals(positions: np.ndarray, triangles: np.ndarray, flat: bool | None = None) -> tuple[np.ndarray, bool]:
+def _generated_normals(
+    positions: np.ndarray, triangles: np.ndarray, flat: bool | None = None
+) -> tuple[np.ndarray, bool]:
     """(normals, whether they are flat) as :func:`missing_normals` chooses; ``flat`` forces the kind (morph
     targets get the kind their base got)."""
     faces = face_normals(positions, triangles)
