@@ -162,16 +162,18 @@ def test_shipped_snippet_draws_the_module_hull(site, tmp_path):
     assert np.mean(np.any(module != snippet, axis=-1)) < 0.001
 
 
-@pytest.mark.parametrize("preset", ["threejs", "liltoon", "unity-uv"])
+@pytest.mark.parametrize("preset", ["threejs", "liltoon", "unity-uv", "tangent"])
 def test_morphing_cube_keeps_its_outline_closed(site, tmp_path, preset):
     _, files = site
-    baked = bake(morph_cube(files / "amc.glb"), files / f"amc-{preset}.glb", preset=preset)
+    extra = {"overwrite": True} if preset == "tangent" else {}  # the cube has its own TANGENT
+    baked = bake(morph_cube(files / "amc.glb"), files / f"amc-{preset}.glb", preset=preset, **extra)
     states = [{"morph": [0, 0]}, {"morph": [1, 0]}, {"morph": [0, 1]}, {"morph": [0.5, 0.5]}]
     tears, result = measure(site, tmp_path, baked.name, states, load={"view": {"az": 35, "el": 25}, "width": 6})
     info = result.results["info-auto"]
-    channel = {"threejs": "_outline_normal", "liltoon": "color", "unity-uv": "uv3"}[preset]
+    channel = {"threejs": "_outline_normal", "liltoon": "color", "unity-uv": "uv3", "tangent": "tangent"}[preset]
     assert channel in info["meshes"][0]["morphChannels"] or preset == "liltoon"
-    assert info["sources"][0]["tangentSpace"] is (preset != "threejs")
+    assert info["sources"][0]["attribute"] == channel
+    assert info["sources"][0]["tangentSpace"] is (preset in ("liltoon", "unity-uv"))
     assert max(tears["auto"]) <= 3, tears
     assert min(tears["normal"][:3]) > 10, tears
     # The morph really moves the shape.
