@@ -408,3 +408,14 @@ def test_replaced_channel_kept_in_extras_comes_back_from_a_compressed_file(model
     corners_a, corners_b = _corners(original), _corners(restored)
     np.testing.assert_array_equal(original.attribute("COLOR_0")[corners_a], restored.attribute("COLOR_0")[corners_b])
     assert "_OUTLINE_NORMAL" in restored.attributes
+
+
+def test_bake_ramp_embed_compressed(models_dir, tmp_path):
+    out = tmp_path / "ramp.glb"
+    done = subprocess.run([sys.executable, "-m", "cli", "bake-ramp", "--preset", "two-tone", "--embed",
+                           str(models_dir / "RiggedFigure.glb"), "--material", "Default-effect", "--embed-output",
+                           str(out), "--compress", "meshopt"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "EXT_meshopt_compression" in container.parse_glb(out.read_bytes())[0]["extensionsRequired"]
+    reports = validator.validate_many([models_dir / "RiggedFigure.glb", out])
+    assert validator.new_issues(reports[models_dir / "RiggedFigure.glb"], reports[out]) == []

@@ -80,6 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     embed.add_argument("--material", help="--embed: the material (name) whose extras.toonprep.ramp references it")
     embed.add_argument("--embed-output", type=Path, metavar="OUT.glb", help="--embed: output (default IN.toon.glb)")
     embed.add_argument("--allow-external", action="store_true", help="--embed: allow URIs outside the asset's folder")
+    embed.add_argument("--compress", choices=("meshopt", "draco"), help="--embed: write the output's meshes compressed")
+    embed.add_argument("--quantize-normal", type=int, metavar="BITS", help="--embed with --compress: unit-vector bits")
 
 
 def _ramp_table(args: argparse.Namespace) -> dict[str, Any]:
@@ -114,12 +116,15 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.ramp.png import ramp_png
     from toonprep.ramp.swatch import render_preview
 
+    from ..common import compression_of
+
     require(args.output is not None or args.embed is not None, "give -o RAMP.png (or --embed IN.glb)")
     _check_png_path(args.output, "-o")
     _check_png_path(args.preview, "--preview")
     require(args.listing is None or args.from_file is not None, "--listing goes with --from")
+    compression = compression_of(args)  # a bad --compress/--quantize-normal is refused before any work
     if args.embed is None:
-        for option in ("material", "embed_output"):
+        for option in ("material", "embed_output", "compress"):
             require(getattr(args, option) is None, f"{_dashed(option)} goes with --embed")
     else:
         require(args.material is not None, "--embed needs --material NAME")
@@ -160,7 +165,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         summary["preview"] = str(args.preview)
         ui.info(str(args.preview))
     if doc is not None:
-        doc.save(embed_target)
+        doc.save(embed_target, compress=compression)
         ui.info(str(embed_target))
     return summary
 
