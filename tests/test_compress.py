@@ -419,3 +419,12 @@ def test_bake_ramp_embed_compressed(models_dir, tmp_path):
     assert "EXT_meshopt_compression" in container.parse_glb(out.read_bytes())[0]["extensionsRequired"]
     reports = validator.validate_many([models_dir / "RiggedFigure.glb", out])
     assert validator.new_issues(reports[models_dir / "RiggedFigure.glb"], reports[out]) == []
+
+
+def test_gltf_output_refuses_a_bin_it_does_not_own(models_dir, tmp_path):
+    from toonprep.errors import ToonprepError
+
+    (tmp_path / "cube.bin").write_bytes(b"someone else's")
+    with pytest.raises(ToonprepError, match="not cube.gltf's own"):
+        load(models_dir / "Box.glb").save(tmp_path / "cube.gltf", compress=Compression("meshopt"))
+    assert (tmp_path / "cube.bin").read_bytes() == b"someone else's" and not (tmp_path / "cube.gltf").exists()

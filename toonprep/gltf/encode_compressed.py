@@ -92,8 +92,12 @@ def compressed_files(doc: Document, path: Path, settings: Compression) -> dict[P
     gltf, binary = compress_layout(gltf, binary or b"", settings)
     if path.suffix.lower() == ".glb":
         return {path: container.build_glb(gltf, binary)}
+    from .document import _check_ownership
+
     gltf["buffers"][0]["uri"] = f"{path.stem}.bin"
-    return {path.parent / f"{path.stem}.bin": binary, path: container.dump_json(gltf, indent=2) + b"\n"}
+    files = {path.parent / f"{path.stem}.bin": binary}
+    _check_ownership(path, files)  # a <stem>.bin that is not this output's own is refused, as for plain saves
+    return {**files, path: container.dump_json(gltf, indent=2) + b"\n"}
 
 
 def compress_layout(gltf: dict[str, Any], binary: bytes, settings: Compression) -> tuple[dict[str, Any], bytes]:
