@@ -68,6 +68,7 @@ EXPECTED_REFUSALS = [
     r"the tangent target stores object-space normals only",  # a tangent-space preset with the tangent target
     r"nothing to paint",
     r"can only follow one in the file",  # a mask brush on COLOR_1 of a primitive without COLOR_0
+    r"mask '?joint:\w+'?: no node named",  # a joint mask on a model without that joint
 ]
 #: Known refusals that are bugs (issue 10), so the hunt tells them apart from new ones.
 KNOWN_BAD_REFUSALS = {

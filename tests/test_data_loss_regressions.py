@@ -52,8 +52,8 @@ def check(source: Path, tmp_path: Path, actions: list[dict]) -> None:
 # ------------------------------------------------------------------------------------------- found by the hunt
 def test_bake_rerun_keeps_a_normal_edit_on_a_primitive_that_had_no_normal(tmp_path):
     """bake (generates NORMAL) -> edit-normals align -> bake again: the second bake must not throw the edit away.
-    Found on Fox.glb and box_sparse.glb (no NORMAL); bake_outline_normals._prepare recomputes NORMAL whenever the
-    record lists it, whoever wrote it since."""
+    Found on Fox.glb and box_sparse.glb (no NORMAL): bake_outline_normals._prepare recomputed NORMAL whenever the
+    record listed it, whoever wrote it since (fixed in 157e90c)."""
     check(cube_without_normals(tmp_path), tmp_path, [BAKE, ALIGN, BAKE])
 
 
@@ -66,7 +66,7 @@ def test_bake_rerun_keeps_painted_normals_on_fox(tmp_path):
 
 def test_removing_the_bake_keeps_a_normal_edit_made_after_it(tmp_path):
     """bake (generates NORMAL) -> edit-normals -> bake_outline_normals.remove: the edited NORMAL is the user's
-    work now; removing the bake must not delete it (found on SimpleSkin.gltf)."""
+    work now; removing the bake must not delete it (found on SimpleSkin.gltf, fixed in 157e90c)."""
     check(cube_without_normals(tmp_path), tmp_path, [BAKE, ALIGN, REMOVE_BAKE])
 
 
@@ -74,7 +74,7 @@ def test_removing_the_bake_keeps_a_normal_edit_made_after_it(tmp_path):
 def test_bake_moved_away_keeps_colour_sets_contiguous(tmp_path, away):
     """bake to color:0 (COLOR_0 created) -> paint a mask into color_1.g (COLOR_1 created after it) -> bake to the
     attribute target, or remove the bake: COLOR_0 goes and COLOR_1 is left alone, which the validator rejects
-    (MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY). Found on box_sparse.glb."""
+    (MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY). Found on box_sparse.glb, fixed in 157e90c."""
     paint = {"step": "paint", "strokes": [{"brush": "mask", "at": [0.5], "radius": 20.0, "strength": 1.0,
                                            "channel": "color_1.g", "value": 0.25}]}
     check(model("Box.glb"), tmp_path, [{"step": "bake-outline-normals", "options": {"target": "color:0"}}, paint, away])
