@@ -258,6 +258,10 @@ class ToonWindow:
         command = " ".join(shlex.quote(w) for w in words)
         if any(s.pan):
             command += "   # panned: preview frames the scene centre"
+        center, radius = union_sphere((p.scene.center, p.scene.radius) for p in self.panels)
+        if not (np.allclose(center, self.center, rtol=0, atol=1e-6 * radius) and abs(radius - self.radius) <= 1e-6 *
+                radius):
+            command += "   # reloaded: the window keeps the camera that framed the file as first opened"
         if s.morph:
             command += "   # morph weights changed in the window"
         return command
@@ -443,6 +447,7 @@ class ToonWindow:
         if s.playing and s.animation is not None:
             s.time = (s.time + step) % max(self._animation_length(), 1e-6)
             self.rebuild()
+            self._frame_sphere()
         if self._watch and now - self._last_poll > 0.5:
             self._last_poll = now
             self._poll_files()
@@ -635,6 +640,7 @@ class ToonWindow:
             s.time = float(np.clip(s.time + (_TIME_STEP if name == "Right" else -_TIME_STEP), 0.0,
                                    self._animation_length()))
         self.rebuild()
+        self._frame_sphere()  # as preview --pose frames the posed model
 
     def _morph_targets(self) -> list[tuple[int, int, int]]:
         """(node, target index, target count) of every morph target of the first model's scene nodes."""

@@ -1,0 +1,279 @@
+"""toonprep view (the desktop window), driven as a user would: a real X server (Xvfb), real X input events
+(xdotool), pictures read back from the X server (ImageMagick's ``import``).
+
+Oracles: ``toonprep preview`` run with the command line the window prints for its picture (the window must show
+what the offscreen previewer renders for the same settings), files changed on disk, process exit codes.
+Skips without Xvfb/xdotool/import unless TOONPREP_REQUIRE_DISPLAY=1 (CI), where it fails instead.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_paint import sphere_document, uv_sphere
+
+from toonprep.gltf.build import add_material, add_mesh
+from toonprep_cli.main import main
+
+TOOLS = ("Xvfb", "xdotool", "import")
+CLI = [sys.executable, "-m", "toonprep_cli.main"]
+SIZE = (320, 240)
+
+
+@pytest.fixture(scope="module")
+def xserver():
+    """A private Xvfb display for this module: the environment to run windows in."""
+    missing = [tool for tool in TOOLS if shutil.which(tool) is None]
+    if missing:
+        message = f"no {', '.join(missing)} (Debian: xvfb xdotool imagemagick; scripts/test.sh installs them)"
+        if os.environ.get("TOONPREP_REQUIRE_DISPLAY") == "1":
+            pytest.fail(f"TOONPREP_REQUIRE_DISPLAY=1 but {message}")
+        pytest.skip(message)
+    read, write = os.pipe()
+    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+                              pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        number = pipe.readline().strip()
+    assert number.isdigit(), "Xvfb did not start"
+    env = {**os.environ, "DISPLAY": f":{number}"}
+    yield env
+    server.terminate()
+    server.wait(10)
+
+
+class Window:
+    """A toonprep window process on the X server, its X window id, and ways to poke and look at it."""
+
+    def __init__(self, env: dict, argv: list[str], title: str, cwd: Path):
+        self.env = env
+        self.process = subprocess.Popen([*CLI, *argv], env=env, cwd=cwd, stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True)
+        self.id = self._find(title)
+
+    def _find(self, title: str) -> str:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise AssertionError(f"the window process ended: {self.process.communicate()}")
+            found = subprocess.run(["xdotool", "search", "--name", title], env=self.env, capture_output=True,
+                                   text=True)
+            if found.stdout.split():
+                time.sleep(0.5)  # the first frame
+                return found.stdout.split()[-1]
+            time.sleep(0.2)
+        raise AssertionError(f"no window named {title!r}")
+
+    def xdotool(self, *args: str) -> None:
+        subprocess.run(["xdotool", *args], env=self.env, check=True, capture_output=True)
+
+    def keys(self, *names: str) -> None:
+        """Key presses through XTEST (as a keyboard makes them), to the focused window."""
+        self.xdotool("windowfocus", self.id)
+        for name in names:
+            self.xdotool("key", name)
+
+    def drag(self, start: tuple[int, int], *points: tuple[int, int], modifier: str | None = None) -> None:
+        """A left drag through window pixels (x, y from the top left), optionally holding a modifier key."""
+        self.xdotool("windowfocus", self.id)
+        self.xdotool("mousemove", "--window", self.id, str(start[0]), str(start[1]))
+        if modifier:
+            self.xdotool("keydown", modifier)
+        self.xdotool("mousedown", "1")
+        for x, y in points:
+            self.xdotool("mousemove", "--window", self.id, str(x), str(y))
+            time.sleep(0.05)
+        self.xdotool("mouseup", "1")
+        if modifier:
+            self.xdotool("keyup", modifier)
+
+    def picture(self) -> np.ndarray:
+        """What the X server shows in the window now: (H, W, 3) uint8."""
+        from PIL import Image
+
+        time.sleep(0.4)  # the frame after the last event
+        data = subprocess.run(["import", "-window", self.id, "png:-"], env=self.env, capture_output=True,
+                              check=True).stdout
+        return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+    def shot(self, folder: Path, count: int) -> str:
+        """Press F12 and wait for screenshot number ``count``; returns the preview command the window printed."""
+        self.keys("F12")
+        deadline = time.monotonic() + 30
+        while not list(folder.glob(f"*.view-{count}.png")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert list(folder.glob(f"*.view-{count}.png")), "F12 wrote no screenshot"
+        return read_command(self.process.stdout)
+
+    def close(self, *keys: str, timeout: float = 30) -> tuple[int, str, str]:
+        if keys:
+            self.keys(*keys)
+        try:
+            out, err = self.process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            raise
+        return self.process.returncode, out, err
+
+    def kill(self) -> None:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGKILL)
+            self.process.wait(10)
+
+
+def read_command(stream) -> str:
+    """The next printed ``toonprep preview ...`` line."""
+    while True:
+        line = stream.readline()
+        assert line, "the window printed no preview command"
+        if line.strip().startswith("toonprep preview"):
+            return line.strip()
+
+
+def preview_of(command: str, out: Path) -> np.ndarray:
+    """Run the window's preview command through the CLI: the offscreen picture (H, W, 3)."""
+    from PIL import Image
+
+    words = shlex.split(command.split("   #")[0])
+    assert words[:2] == ["toonprep", "preview"]
+    assert main([*words[1:], "-o", str(out), "-q"]) == 0
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def assert_same_picture(window: np.ndarray, offscreen: np.ndarray) -> None:
+    """The window's pixels are the offscreen render's, within rounding of the printed camera numbers."""
+    assert window.shape == offscreen.shape
+    differ = np.abs(window.astype(int) - offscreen.astype(int)).sum(axis=2) > 24
+    assert differ.mean() < 0.005, f"{differ.mean():.2%} of the pixels differ"
+
+
+def shapes_document(path: Path, colour=(0.9, 0.6, 0.3, 1.0)) -> Path:
+    """A sphere and a box-ish sphere beside it: real outlines, bands and silhouettes to compare."""
+    doc = sphere_document()
+    positions, normals, tris = uv_sphere(8, 12)
+    material = add_material(doc, "Other", colour)
+    add_mesh(doc, "Small", {"POSITION": positions * np.float32(0.5) + np.float32([1.4, 0.0, 0.0]),
+                            "NORMAL": normals}, tris, material=material)
+    doc.save(path)
+    return path
+
+
+def test_the_window_shows_what_preview_renders_and_follows_keys_and_drags(xserver, tmp_path):
+    model = shapes_document(tmp_path / "shapes.glb")
+    window = Window(xserver, ["view", str(model), "--size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-dir",
+                              str(tmp_path)], "toonprep view", tmp_path)
+    try:
+        with_hud = window.picture()
+        window.keys("h")  # the HUD off: the bare picture
+        command = window.shot(tmp_path, 1)
+        picture = window.picture()
+        assert (np.abs(with_hud.astype(int) - picture).sum(axis=2) > 30).mean() > 0.01  # the HUD was there
+        assert_same_picture(picture, preview_of(command, tmp_path / "p1.png"))
+        # Settings by key, the camera by an orbit drag, the light by a ctrl drag.
+        window.keys("b", "x", "e", "m", "o", "w", "w")
+        window.drag((160, 120), (200, 110), (230, 100))
+        window.drag((160, 120), (120, 120), modifier="ctrl")
+        second = window.shot(tmp_path, 2)
+        for word in ("--bands 4", "--outline hull,screen", "--spec", "--rim", "--outline-source normal",
+                     "--outline-width 3"):
+            assert word in second, (word, second)
+        assert "--camera 30,20," not in second and "--light 0.4,0.75,0.55" not in second
+        moved = window.picture()
+        assert_same_picture(moved, preview_of(second, tmp_path / "p2.png"))
+        assert (np.abs(moved.astype(int) - picture).sum(axis=2) > 30).mean() > 0.05
+        window.keys("r")  # the start view (settings stay)
+        third = window.shot(tmp_path, 3)
+        assert "--camera 30,20," in third
+        code, _, err = window.close("q")
+        assert code == 0, err
+    finally:
+        window.kill()
+
+
+def test_two_models_share_the_camera_and_esc_closes(xserver, tmp_path):
+    first = shapes_document(tmp_path / "a.glb")
+    second = shapes_document(tmp_path / "b.glb", colour=(0.2, 0.5, 0.9, 1.0))
+    window = Window(xserver, ["view", str(first), str(second), "--size", f"{2 * SIZE[0]}x{SIZE[1]}",
+                              "--screenshot-dir", str(tmp_path)], "toonprep view", tmp_path)
+    try:
+        window.keys("h")
+        window.drag((160, 120), (100, 140))
+        command = window.shot(tmp_path, 1)
+        assert f"--compare {second}" in command and f"--size {SIZE[0]}x{SIZE[1]}" in command
+        picture = window.picture()
+        assert_same_picture(picture, preview_of(command, tmp_path / "p.png"))
+        left, right = picture[:, : SIZE[0]].astype(int), picture[:, SIZE[0]:].astype(int)
+        assert (np.abs(left - right).sum(axis=2) > 30).mean() > 0.005  # the colours differ ...
+        silhouette = (left.sum(axis=2) < 700) == (right.sum(axis=2) < 700)
+        assert silhouette.mean() > 0.97  # ... seen from one camera
+        code, _, err = window.close("Escape")
+        assert code == 0, err
+    finally:
+        window.kill()
+
+
+def test_watch_reloads_the_changed_file_and_keeps_the_camera(xserver, tmp_path):
+    model = shapes_document(tmp_path / "m.glb")
+    window = Window(xserver, ["view", str(model), "--watch", "--size", f"{SIZE[0]}x{SIZE[1]}",
+                              "--screenshot-dir", str(tmp_path)], "toonprep view", tmp_path)
+    try:
+        window.keys("h")
+        window.drag((160, 120), (220, 120))
+        before_command = window.shot(tmp_path, 1)
+        before = window.picture()
+        time.sleep(1.1)  # a new modification time
+        shapes_document(tmp_path / "new.glb", colour=(0.1, 0.8, 0.2, 1.0)).replace(model)
+        time.sleep(2.0)  # polled twice a second
+        after_command = window.shot(tmp_path, 2)
+        after = window.picture()
+        assert after_command == before_command  # same camera, same settings
+        assert (np.abs(after.astype(int) - before).sum(axis=2) > 30).mean() > 0.01
+        assert_same_picture(after, preview_of(after_command, tmp_path / "p.png"))
+        window.close("q")
+    finally:
+        window.kill()
+
+
+def test_animation_keys_pose_the_model_as_preview_pose(xserver, tmp_path):
+    from conftest import MODELS
+
+    source = MODELS / "BoxAnimated.glb"
+    if not source.is_file():
+        pytest.skip("real model corpus not found")
+    window = Window(xserver, ["view", str(source), "--size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-dir",
+                              str(tmp_path)], "toonprep view", tmp_path)
+    try:
+        window.keys("h")
+        rest = window.picture()
+        window.keys(*["Right"] * 30)  # one second on
+        command = window.shot(tmp_path, 1)
+        assert "--pose 0:1" in command, command
+        posed = window.picture()
+        assert (np.abs(posed.astype(int) - rest).sum(axis=2) > 30).mean() > 0.01
+        assert_same_picture(posed, preview_of(command, tmp_path / "p.png"))
+        window.close("q")
+    finally:
+        window.kill()
+
+
+@pytest.mark.parametrize("display", [None, ":987"])
+def test_no_display_is_one_line_and_exit_2(tmp_path, display):
+    model = shapes_document(tmp_path / "m.glb")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    if display:
+        env["DISPLAY"] = display
+    done = subprocess.run([*CLI, "view", str(model)], env=env, capture_output=True, text=True, timeout=60)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and lines[0].startswith("toonprep: error: view opens a window")
+    assert ("cannot be reached" if display else "DISPLAY is not set") in lines[0]
+
