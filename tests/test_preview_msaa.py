@@ -1,5 +1,6 @@
-"""The previewer's automatic MSAA sample count (issue 13): 4x MSAA unless the scene has more than one triangle per
-two pixels, where llvmpipe's per-triangle MSAA cost buys little. An explicit count is always honoured."""
+"""Previewer speed (issue 13): the automatic MSAA sample count (4x MSAA unless the scene has more than one triangle
+per two pixels, where llvmpipe's per-triangle MSAA cost buys little; an explicit count is always honoured), and the
+framing of an item at the origin without a matrix product."""
 
 from __future__ import annotations
 
@@ -68,3 +69,20 @@ def test_cli_samples_option(tmp_path, renderer, capsys):
     assert main(["preview", str(source), "-o", str(tmp_path / "bad.png"), "--samples", "many"]) == 2
     assert "--samples must be auto or a whole number" in capsys.readouterr().err
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_identity_model_is_framed_as_the_transformed_points(renderer):
+    """An item at the origin skips the (n, 3) @ (3, 3) product: the camera frames the same sphere."""
+    from toonprep.preview.camera import bounding_sphere
+
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(3000, 3)).astype(np.float32)
+    points[::7, 1] = -0.0
+    triangles = np.arange(3000, dtype=np.uint32).reshape(-1, 3)
+    scene = renderer.upload([DrawItem(points, triangles, model=np.eye(4))])
+    try:
+        transformed = points @ np.eye(3).T.astype(np.float32) + np.zeros(3, np.float32)
+        center, radius = bounding_sphere(transformed)
+        assert np.array_equal(scene.center, center) and scene.radius == radius
+    finally:
+        scene.release()

@@ -394,7 +394,10 @@ class Renderer:
             scene.items.append(gpu_item)
             scene.triangles += int(triangles.shape[0])
             positions = np.asarray(item.positions, dtype=np.float32)
-            world_points.append(positions @ model[:3, :3].T.astype(np.float32) + model[:3, 3].astype(np.float32))
+            if np.array_equal(model, np.eye(4)):  # the same points, without a slow (n, 3) @ (3, 3) float32 product
+                world_points.append(positions)
+            else:
+                world_points.append(positions @ model[:3, :3].T.astype(np.float32) + model[:3, 3].astype(np.float32))
         require(bool(scene.items), "nothing to draw: no primitive has triangles")
         scene.center, scene.radius = bounding_sphere(np.concatenate(world_points))
         return scene
