@@ -7,7 +7,7 @@ the file will hold. A dab rewrites only the GPU normal (or colour) buffer of the
 A left drag that starts on the surface paints one stroke: dabs every quarter radius of surface length
 (:func:`toonprep.paint.pick.spaced_points`), so a fast drag leaves no gap; a drag that starts off the surface, or
 with shift / ctrl, moves the camera or the light as in ``view``. :data:`PAINT_KEYS` adds to ``view``'s keys.
-``c`` shows the mask channel as the vertex colour under the same toon shading (dark purple 0 .. warm white 1).
+``c`` shows the mask channel as the vertex colour under the same toon shading (dark purple 0 .. pale blue 1).
 After every stroke, undo and redo, ``on_stroke`` is called (the command autosaves the strokes there); closing the
 window (``q``, Esc, the window manager) calls ``on_close`` (the command saves there).
 """
@@ -39,13 +39,13 @@ PAINT_KEYS = {
 }
 #: A drag dabs again after this fraction of the radius of surface length.
 SPACING = 0.25
-_MASK_LOW, _MASK_HIGH = np.array([0.16, 0.05, 0.30]), np.array([1.0, 0.93, 0.72])
+_MASK_LOW, _MASK_HIGH = np.array([0.16, 0.05, 0.30]), np.array([0.80, 0.92, 1.0])
 _AXES = {f"{sign}{axis}": tuple(float(s * (i == k)) for k in range(3))
          for i, axis in enumerate("xyz") for sign, s in (("+", 1), ("-", -1))}
 
 
 def mask_colours(values: np.ndarray) -> np.ndarray:
-    """(n, 4) float32 linear vertex colours showing mask ``values`` in [0, 1]: dark purple (0) to warm white (1)."""
+    """(n, 4) float32 linear vertex colours showing mask ``values`` in [0, 1]: dark purple (0) to pale blue (1)."""
     v = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0)[:, None]
     rgb = (1.0 - v) * _MASK_LOW + v * _MASK_HIGH
     return np.column_stack([rgb, np.ones(len(v))]).astype(np.float32)
@@ -155,8 +155,13 @@ class PaintWindow(ToonWindow):
             else:
                 writes.append((gpu.buffers["in_normal"], object_normals(self.session, part)))
         if writes:
-            self.on_gl(lambda: [buffer.write(np.ascontiguousarray(data).tobytes()) for buffer, data in writes])
+            self.on_gl(self._write_buffers, writes)
         self._dirty = True
+
+    def _write_buffers(self, writes: list) -> None:
+        with self.renderer.ctx:  # current only inside: the renderer releases its context after each call
+            for buffer, data in writes:
+                buffer.write(np.ascontiguousarray(data).tobytes())
 
     def frame(self, fast: bool = False) -> np.ndarray:
         if self._light_from_camera:
