@@ -5,9 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # System libraries: EGL/Mesa for offscreen rendering, libusb for open3d's import, Node for the Khronos validator,
-# chromium for the browser tests (tests/browser.py).
+# chromium for the browser tests (tests/browser.py), Xvfb + xdotool + ImageMagick for the window tests (view, paint).
 need=()
-for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0 chromium; do
+for pkg in libegl1 libgl1-mesa-dri libglx-mesa0 libusb-1.0-0 chromium xvfb xdotool imagemagick; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 # Node may come from Debian (nodejs + npm) or from NodeSource (nodejs, npm included): ask only for what is missing.
