@@ -197,12 +197,22 @@ def primitive_content(asset: Asset, mesh: int, index: int) -> dict[str, Any]:
     if indices is None and "indices" in prim:
         indices = decode_accessor(asset, prim["indices"])
     targets = [{name: decode_accessor(asset, a) for name, a in target.items()} for target in prim.get("targets", [])]
+    meta = {name: accessor_meta(asset, a) for name, a in prim.get("attributes", {}).items()}
+    meta["indices"] = accessor_meta(asset, prim["indices"]) if "indices" in prim else {}
+    for t, target in enumerate(prim.get("targets", [])):
+        meta.update({f"{name} (morph target {t})": accessor_meta(asset, a) for name, a in target.items()})
     rest = strip_owned({k: v for k, v in prim.items() if k not in ("attributes", "indices", "targets")})
     extensions = {k: v for k, v in rest.get("extensions", {}).items() if k not in DECODED_EXTENSIONS}
     rest.pop("extensions", None)
     if extensions:
         rest["extensions"] = extensions
-    return {"attributes": attributes, "indices": indices, "targets": targets, "rest": rest}
+    return {"attributes": attributes, "indices": indices, "targets": targets, "rest": rest, "meta": meta}
+
+
+def accessor_meta(asset: Asset, index: int) -> dict[str, Any]:
+    """What an accessor says besides its data: ``name``, ``extras``, ``extensions`` (kept when data moves)."""
+    accessor = asset.json["accessors"][index]
+    return {key: accessor[key] for key in ("name", "extras", "extensions") if key in accessor}
 
 
 # ------------------------------------------------------------------------------------------------ what may change
@@ -379,6 +389,10 @@ def _compare_primitive(where: str, before: dict[str, Any], after: dict[str, Any]
         problems.append(f"{where}: mode/material/extras/extensions changed: {before['rest']} -> {after['rest']}")
     if not same(before["indices"], after["indices"]):
         problems.append(f"{where}: indices changed")
+    for key, meta in before["meta"].items():
+        if meta and key.split(" ")[0] not in allowed and after["meta"].get(key) != meta:
+            problems.append(f"{where}: the {key} accessor's name/extras/extensions changed: {meta} -> "
+                            f"{after['meta'].get(key)}")
     for semantic, values in before["attributes"].items():
         kept = after["attributes"].get(semantic)
         if semantic in allowed and allowed[semantic] is ALL:
@@ -462,6 +476,8 @@ def _compare_animations(before: Asset, after: Asset, skip_owned: bool) -> list[s
             for key in ("input", "output"):
                 if not same(decode_accessor(before, sampler[key]), decode_accessor(after, mine[key])):
                     problems.append(f"animation {n} sampler {s}: {key} changed")
+                if accessor_meta(before, sampler[key]) != accessor_meta(after, mine[key]):
+                    problems.append(f"animation {n} sampler {s}: the {key} accessor's name/extras changed")
     return problems
 
 

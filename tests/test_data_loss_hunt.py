@@ -320,6 +320,9 @@ def _damaged(asset, kind: str):
     if kind == "morph target":
         del prim["targets"][0]["POSITION"]
         return gltf, buffers, "morph target 0 lost POSITION"
+    if kind == "accessor name":
+        gltf["accessors"][prim["attributes"]["POSITION"]].pop("name")
+        return gltf, buffers, "POSITION accessor's name/extras/extensions changed"
     if kind == "animation":
         gltf["animations"][0]["samplers"][0]["interpolation"] = "STEP"
         return gltf, buffers, "interpolation changed"
@@ -330,6 +333,7 @@ def _damaged(asset, kind: str):
     ("BoxTextured.glb", "attribute value"), ("BoxTextured.glb", "attribute lost"), ("Duck.glb", "indices"),
     ("Duck.glb", "material"), ("Fox.glb", "node extras"), ("AnimatedMorphCube.glb", "morph target"),
     ("BoxAnimated.glb", "animation"), ("DamagedHelmet.glb", "attribute value"),
+    ("AnimatedMorphCube.glb", "accessor name"),
 ])
 def test_the_oracle_reports_damage(models_dir, name, kind):
     """The hunt's oracle is only worth something if it fails: each damage to a toonprep output is reported, and
