@@ -106,7 +106,8 @@ def test_jittered_split_sphere(index_dtype, point_dtype):
 
 
 def test_public_functions_agree_on_both_sides_of_the_threshold():
-    """Above SMALL the public functions run the kernels, below it the numpy paths: each equals the other path."""
+    """On a mesh above SMALL and on a patch below it, the public functions (whichever path this process's budget
+    gives them) equal both the kernels and the numpy paths."""
     trimesh = pytest.importorskip("trimesh")
     sphere = trimesh.creation.icosphere(subdivisions=6)  # 81,920 triangles, 245,760 split vertices
     points = sphere.vertices.astype(np.float32)[sphere.faces.reshape(-1)]
@@ -114,7 +115,7 @@ def test_public_functions_agree_on_both_sides_of_the_threshold():
     none = np.zeros((0, 3), np.float32)
     for part in (tri.shape[0], 4096):  # the whole sphere (kernels), a patch of it (numpy)
         p, t = points[: 3 * part], tri[:part]
-        assert (p.shape[0] >= SMALL) == (part == tri.shape[0])
+        assert (p.shape[0] >= SMALL) == (part == tri.shape[0])  # one size on each side
         group, count = W.weld_positions(p)
         words = (np.ascontiguousarray(p) + np.float32(0.0)).view(np.uint32)
         assert same_bits(W._sorted_groups(words)[0], group)
@@ -123,3 +124,32 @@ def test_public_functions_agree_on_both_sides_of_the_threshold():
         for accumulate, resolve in ((N._accumulate, N._resolve), (N._accumulate_numpy, N._resolve_numpy)):
             acc, first = accumulate(p, t, group, count, 0)
             assert same_bits(resolve(p, t, group, acc, first, none), result)
+
+
+BUDGET = """
+import numpy as np
+from toonprep.geometry import lazy_jit, normals, weld
+rng = np.random.default_rng(0)
+points = rng.normal(size=(3000, 3)).astype(np.float32)
+tri = np.arange(3000).reshape(-1, 3)
+results, started = [], []
+for _ in range(lazy_jit.SMALL // 3000 + 2):  # each call: 3000 rows of weld, 6000 of normals
+    group, _ = weld.weld_positions(points)
+    results.append(normals.outline_normals(points, tri, group).tobytes())
+    started.append(lazy_jit._started)
+assert len(set(results)) == 1, "the two paths gave different bits"
+print(started.index(True), len(started))
+"""
+
+
+def test_numpy_budget_then_kernels():
+    """Repeated small calls (one per morph target) take the numpy paths until SMALL work is spent, then the
+    kernels; every call gives the same bits."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", BUDGET], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    first_kernel, calls = map(int, done.stdout.split())
+    assert first_kernel == SMALL // 9000  # 9000 work per call: the call that would overrun the budget
+    assert first_kernel < calls

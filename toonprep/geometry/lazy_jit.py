@@ -2,7 +2,7 @@
 
 Importing numba and starting its CPU target (which loads every typing registry, and scipy's BLAS through them)
 costs about 0.6 s before the first cached kernel runs. Commands on small meshes take the pure-numpy paths of the
-kernel modules instead (see :data:`SMALL`) and never pay it; this module is what lets them not import numba at all.
+kernel modules instead (:func:`prefer_numpy`) and never pay it; this module is what lets them not import numba.
 
 ``@njit(...)`` from here takes numba's ``njit`` options and applies them the first time any kernel of the module is
 called (or a numba attribute such as ``signatures`` is asked for). At that moment, for that module:
@@ -26,15 +26,17 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-#: Inputs with fewer elements than this (vertices, corners: each kernel module says which) take the vectorised
-#: numpy path when there is one: below it numba's start-up costs more than the kernel saves. Each numpy path gives
-#: bit-identical results (tests/test_small_mesh_paths.py).
+#: The work (vertices, corners: each kernel module says what it counts) the numpy paths of one process may take in
+#: all before the kernels are used instead (:func:`prefer_numpy`): about 0.05 s of numpy, against numba's 0.6 s
+#: start-up. Each numpy path gives bit-identical results (tests/test_small_mesh_paths.py).
 SMALL = 200_000
 
 _pending: dict[str, list[LazyKernel]] = {}  # module name -> its kernels not yet decorated
 _lock = threading.RLock()
 _notice: list[Callable[[], None]] = []  # at most one callback
 _listening = False
+_numpy_budget = SMALL  # work the numpy paths may still take in this process
+_started = False  # a kernel was handed to numba: the kernels cost no start-up any more
 
 
 class LazyKernel:
@@ -75,6 +77,19 @@ def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
     return lambda f: LazyKernel(f, options)
 
 
+def prefer_numpy(work: int) -> bool:
+    """Whether a call doing ``work`` elements should take its numpy path rather than the kernel: numba has not been
+    started in this process and the numpy paths have taken less than :data:`SMALL` work in all, this call included.
+    So a small asset never starts numba, and repeated calls (one per morph target, a batch of files) switch to the
+    kernels once their start-up pays off."""
+    global _numpy_budget
+    with _lock:
+        if _started or work >= _numpy_budget:
+            return False
+        _numpy_budget -= work
+        return True
+
+
 def on_compile(callback: Callable[[], None] | None) -> None:
     """Run ``callback()`` once, the next time numba compiles (not loads from its cache) a toonprep kernel; it
     replaces an earlier callback not yet run. ``None`` removes it."""
@@ -84,10 +99,13 @@ def on_compile(callback: Callable[[], None] | None) -> None:
 
 def _bind(module_name: str) -> None:
     """Decorate the pending kernels of ``module_name`` and rebind lazy names in its globals to dispatchers."""
+    global _started
     with _lock:
         import numba
 
         from toonprep.geometry import jit_cache
+
+        _started = True
 
         jit_cache.install()
         _listen()
@@ -122,5 +140,5 @@ def _listen() -> None:
         def on_end(self, ev: Any) -> None:
             pass
 
-    event.install_listener("numba:compile", _Listener())
+    event.register("numba:compile", _Listener())
     _listening = True

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from toonprep.errors import require
-from toonprep.geometry.lazy_jit import SMALL, njit
+from toonprep.geometry.lazy_jit import njit, prefer_numpy
 from toonprep.geometry.weld import _as_points, _as_triangles
 
 WEIGHTINGS = ("angle", "area", "uniform")
@@ -33,7 +33,7 @@ def face_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """
     points = _as_points(positions)
     tri = _as_triangles(triangles, points.shape[0])
-    return (_face_normals_numpy if tri.shape[0] < SMALL else _face_normals)(points, tri)
+    return (_face_normals_numpy if prefer_numpy(tri.shape[0]) else _face_normals)(points, tri)
 
 
 def vertex_normals(
@@ -92,7 +92,7 @@ def outline_normals(
         if fallback_rows.dtype != np.float32:  # float32 is read as float64 by the kernels, without a copy here
             fallback_rows = fallback_rows.astype(np.float64, copy=False)
     mode = WEIGHTINGS.index(weighting)
-    if 3 * tri.shape[0] + n < SMALL:  # no numba start-up for small meshes; the same bits (see the numpy paths)
+    if prefer_numpy(3 * tri.shape[0] + n):  # no numba start-up for small meshes; the same bits (numpy paths)
         acc, first_face = _accumulate_numpy(points, tri, group, g, mode)
         return _resolve_numpy(points, tri, group, acc, first_face, fallback_rows)
     acc, first_face = _accumulate(points, tri, group, g, mode)
@@ -234,7 +234,7 @@ def _resolve(points, tri, group, acc, first_face, fallback):
 
 
 # ------------------------------------------------------------------------------------------------ numpy paths
-# The kernels above, vectorised, for meshes below lazy_jit.SMALL: the same float64 operations in the same order
+# The kernels above, vectorised, for small meshes (lazy_jit.prefer_numpy): the same float64 operations in the same order
 # (float32 stores where the kernels store float32, sums in the kernels' order), so the results are bit-identical.
 
 

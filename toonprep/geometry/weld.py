@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from toonprep.errors import ToonprepError, require
-from toonprep.geometry.lazy_jit import SMALL, njit
+from toonprep.geometry.lazy_jit import njit, prefer_numpy
 
 _BATCH = 128  # rows hashed and prefetched together in _hash_groups
 
@@ -78,15 +78,15 @@ def exact_row_groups(rows: np.ndarray) -> tuple[np.ndarray, int]:
 
     Rows are compared bit for bit after ``-0.0`` becomes ``+0.0`` (float32 as float32, other dtypes as float64).
     Used by :func:`weld_positions` and for "same vertex" tests on wider rows (position + normal + uv).
-    Fewer than :data:`~toonprep.geometry.lazy_jit.SMALL` rows are grouped by sorting (numpy, no numba start-up),
-    more by the hash kernel; both give the same result.
+    Small inputs are grouped by sorting (numpy, no numba start-up; work = rows, see
+    :func:`~toonprep.geometry.lazy_jit.prefer_numpy`), others by the hash kernel; both give the same result.
     """
     rows = np.asarray(rows)
     require(rows.ndim == 2, f"expected an (n, k) array, got shape {rows.shape}")
     dtype = np.float32 if rows.dtype == np.float32 else np.float64
     canonical = np.ascontiguousarray(rows, dtype=dtype) + dtype(0.0)  # -0.0 + 0.0 == +0.0
     words = canonical.view(np.uint32 if dtype == np.float32 else np.uint64)
-    if words.shape[0] < SMALL:
+    if prefer_numpy(words.shape[0]):
         return _sorted_groups(words)
     group, count, _ = _hash_groups(words)
     return group, count
