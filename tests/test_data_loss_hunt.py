@@ -321,8 +321,8 @@ def _damaged(asset, kind: str):
         del prim["targets"][0]["POSITION"]
         return gltf, buffers, "morph target 0 lost POSITION"
     if kind == "accessor name":
-        gltf["accessors"][prim["attributes"]["POSITION"]].pop("name")
-        return gltf, buffers, "POSITION accessor's name/extras/extensions changed"
+        gltf["accessors"][prim["targets"][0]["POSITION"]].pop("name")  # "thin"
+        return gltf, buffers, "POSITION (morph target 0) accessor's name/extras/extensions changed"
     if kind == "animation":
         gltf["animations"][0]["samplers"][0]["interpolation"] = "STEP"
         return gltf, buffers, "interpolation changed"
