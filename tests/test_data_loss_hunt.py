@@ -5,12 +5,13 @@ is absent) and runs a random sequence of actions on it: bake-outline-normals wit
 encoding, width, scope and overwrite; build-adjacency; extract-edges; transfer-normals with a random proxy (analytic
 shapes, a smoothed copy, a corpus mesh); edit-normals (unnamed, and named once the step has instances); bakes and
 edits also through the command line (``--overwrite``, ``--as NAME``), which must agree with the API; a replayed
-paint stroke (normal brushes and mask brushes on COLOR and custom channels); embed-ramp; save as .glb or .gltf,
-optionally reloading the file. Every action runs through :class:`hunt_sequence.Session`, which checks after each
-one, with the independent reader of :mod:`hunt_oracle`, that nothing toonprep was not asked to write changed (vs
-the input and vs the state before), that refusals change nothing, that re-running a normal step is stable and that
-saves are self-contained; at the end of each example it runs the Khronos validator over every state (one Node
-process) and replays the actions on a fresh load, which must give the same bytes.
+paint stroke (normal brushes and mask brushes on COLOR and custom channels); embed-ramp; the steps of
+examples/pipeline.toml; bake_outline_normals.remove; save as .glb or .gltf, optionally reloading the file. Every
+action runs through :class:`hunt_sequence.Session`, which checks after each one, with the independent reader of
+:mod:`hunt_oracle`, that nothing toonprep was not asked to write changed (vs the input and vs the state before),
+that refusals change nothing, that re-running a normal step is stable and that saves are self-contained; at the end
+of each example it runs the Khronos validator over every state (one Node process) and replays the actions on a
+fresh load, which must give the same bytes.
 
 Budget: CI runs a fixed, derandomized set of examples (``EXAMPLES`` x up to ``STEPS`` actions, well under a minute
 here). ``TOONPREP_HUNT_EXAMPLES=N`` runs N random examples instead (``TOONPREP_HUNT_SEED`` fixes the seed,
@@ -68,6 +69,21 @@ MODEL_PATHS = _models()
 #: Mesh proxies for transfer-normals: corpus files (absolute paths, the same on every replay).
 MESH_PROXIES = [str(MODELS / name) for name in ("Box.glb", "Duck.glb") if (MODELS / name).is_file()]
 
+def _example_pipeline() -> list[dict]:
+    """The steps of examples/pipeline.toml as actions, with the options the file sets (others at their defaults)."""
+    from toonprep.pipeline import load_pipeline
+
+    actions = []
+    for name, options in load_pipeline(Path(__file__).parents[1] / "examples" / "pipeline.toml").steps:
+        defaults = type(options)()
+        chosen = {f.name: getattr(options, f.name) for f in dataclasses.fields(options)
+                  if getattr(options, f.name) != getattr(defaults, f.name)}
+        actions.append({"step": name, "options": {k: list(v) if isinstance(v, tuple) else v
+                                                  for k, v in chosen.items()}})
+    return actions
+
+
+EXAMPLE_PIPELINE = _example_pipeline()
 BAKE_FIELDS = {f.name for f in dataclasses.fields(bake_outline_normals.Options)}
 TARGETS = ["attribute", "tangent", "color", "color:0", "color:1", "uv:0", "uv:1", "uv:3", "uv:99"]
 ENCODINGS = {"attribute": ["float"], "tangent": ["float"], "color": ["unorm8", "unorm16", "float"],
@@ -231,6 +247,12 @@ class DataLossHunt(RuleBasedStateMachine):
     @rule(material=st.sampled_from(["0", "1"]), preset=st.sampled_from(["two-tone", "tf2-lightwarp"]))
     def embed_ramp(self, material: str, preset: str) -> None:
         self._run({"step": "embed-ramp", "options": {"material": material, "ramp": {"preset": preset}}})
+
+    @rule()
+    def example_pipeline(self) -> None:
+        """The steps of examples/pipeline.toml, each as an action (it must not wipe real vertex colours)."""
+        for action in EXAMPLE_PIPELINE:
+            self._run(action)
 
     @rule(name=st.sampled_from(["a", "b"]), suffix=st.sampled_from([".glb", ".gltf"]), reload=st.booleans())
     def save(self, name: str, suffix: str, reload: bool) -> None:
