@@ -40,6 +40,11 @@ uniform vec3 u_rim_color;
 
 uniform bool u_flat_normals;        // primitive without NORMAL: face normals from screen derivatives (glTF rule)
 
+// Styles past the bands (shaders/hatching.glsl, shaders/dither.glsl): 0 toon, 1 hatching, 2 1-bit dither.
+uniform int u_style;
+#include "hatching.glsl"
+#include "dither.glsl"
+
 in vec3 v_world_position;
 in vec3 v_world_normal;
 in vec2 v_uv;
@@ -86,6 +91,10 @@ void main()
         c += R * u_rim_color;
     }
 
+    if (u_style == 1)
+        c = toonprep_hatching(base.rgb * u_light_color, diffuse, v_uv);
+    else if (u_style == 2)
+        c = toonprep_dither(c);
     f_color = vec4(c, 1.0);         // opaque (alphaMode BLEND is drawn opaque too)
     f_view_normal = vec4(u_view_rotation * N, 1.0);
 }

@@ -18,6 +18,8 @@ toonprep bake-ramp --bands 3 --floor 0.12 --linear -o bands.png
 toonprep bake-ramp --preset tf2-lightwarp -o lightwarp.png --preview lightwarp_preview.png
 toonprep bake-ramp --from ramps.toml -o ramps.png            # atlas + ramps.json listing the rows
 toonprep bake-ramp --preset soft-skin --embed hero.glb --material Skin -o skin.png
+toonprep bake-ramp --hatching -o tam.png                       # tonal art map atlas + tam.json
+toonprep bake-ramp --hatching --levels 8 --cross-hatch none --angle 30 --tiles -o hatch.png   # hatch_t0_m0.png ...
 """
 
 # Options that describe one ramp; each fills the ramp-table key of its name (toonprep.ramp.atlas.ramp_spec).
@@ -44,6 +46,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--from", dest="from_file", metavar="FILE", type=Path, help="TOML file of named ramps: an atlas"
     )
+    source.add_argument("--hatching", action="store_true",
+                        help="a tonal art map for hatching (stroke textures per tone, nested, with mips)")
+
+    hatch = parser.add_argument_group("hatching (with --hatching)")
+    hatch.add_argument("--tones", metavar="T,T,...", help="ink coverage of each level, ascending in (0, 0.95]")
+    hatch.add_argument("--levels", type=int, metavar="N", help="N levels with evenly spaced tones (default 6)")
+    hatch.add_argument("--hatch-size", type=int, default=256, metavar="N", help="texels a side of mip 0 (256)")
+    hatch.add_argument("--min-size", type=int, default=32, metavar="N", help="smallest mip level (default 32)")
+    hatch.add_argument("--stroke-width", type=float, default=1.5, metavar="TEXELS",
+                       help="stroke width in texels, at every mip (default 1.5)")
+    hatch.add_argument("--stroke-length", type=float, default=0.3, metavar="F",
+                       help="stroke length as a fraction of the texture side (default 0.3)")
+    hatch.add_argument("--angle", type=float, default=45.0, metavar="DEG", help="stroke angle (default 45)")
+    hatch.add_argument("--angle-jitter", type=float, default=4.0, metavar="DEG", help="random +- (default 4)")
+    hatch.add_argument("--cross-hatch", default="0.5", metavar="TONE|none",
+                       help="tones above TONE add strokes at --cross-angle (default 0.5)")
+    hatch.add_argument("--cross-angle", type=float, default=90.0, metavar="DEG",
+                       help="cross strokes' angle to the first ones (default 90)")
+    hatch.add_argument("--seed", type=int, default=1, help="stroke placement seed (default 1)")
+    hatch.add_argument("--tiles", action="store_true",
+                       help="one PNG per level and mip (OUTPUT_t<k>_m<m>.png) instead of one atlas")
 
     shape = parser.add_argument_group("ramp options")
     shape.add_argument(
@@ -123,6 +146,10 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     _check_png_path(args.preview, "--preview")
     require(args.listing is None or args.from_file is not None, "--listing goes with --from")
     compression = compression_of(args)  # a bad --compress/--quantize-normal is refused before any work
+    if args.hatching:
+        return _run_hatching(args, ui)
+    for option in _HATCH_OPTIONS:
+        require(getattr(args, option) in (None, False), f"{_dashed(option)} goes with --hatching")
     if args.embed is None:
         for option in ("material", "embed_output", "compress"):
             require(getattr(args, option) is None, f"{_dashed(option)} goes with --embed")
@@ -168,6 +195,77 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         doc.save(embed_target, compress=compression)
         ui.info(str(embed_target))
     return summary
+
+
+_HATCH_OPTIONS = ("tones", "levels", "tiles")
+
+
+def hatch_spec(args: argparse.Namespace) -> Any:
+    """The :class:`toonprep.ramp.hatching.HatchSpec` the --hatching options describe (checked)."""
+    from toonprep.ramp.hatching import HatchSpec, even_tones
+
+    from ..common import parse_floats
+
+    require(args.tones is None or args.levels is None, "give --tones or --levels, not both")
+    if args.tones is not None:
+        tones = parse_floats(args.tones, args.tones.count(",") + 1, "--tones")
+    else:
+        levels = 6 if args.levels is None else args.levels
+        require(1 <= levels <= 16, f"--levels must be 1..16, got {levels}")
+        tones = even_tones(levels)
+    cross = args.cross_hatch.strip().lower()
+    try:
+        cross_tone = None if cross == "none" else float(cross)
+    except ValueError:
+        raise ToonprepError(f"--cross-hatch takes a tone or none, got {args.cross_hatch!r}") from None
+    spec = HatchSpec(tones=tones, size=args.hatch_size, min_size=args.min_size, stroke_width=args.stroke_width,
+                     stroke_length=args.stroke_length, angle=args.angle, angle_jitter=args.angle_jitter,
+                     cross_hatch=cross_tone, cross_angle=args.cross_angle, seed=args.seed)
+    spec.check()
+    return spec
+
+
+def _run_hatching(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
+    """bake-ramp --hatching: the TAM as an atlas + listing, or one PNG per level and mip."""
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from toonprep.gltf.document import write_atomic
+    from toonprep.ramp.hatching import bake_tam, tam_atlas, tam_images
+    from toonprep.ramp.png import encode_png
+
+    require(args.output is not None, "--hatching needs -o OUTPUT.png")
+    for option in _RAMP_OPTIONS + ("embed", "preview", "linear"):
+        require(getattr(args, option) in (None, False), f"{_dashed(option)} does not apply to --hatching")
+    require(args.listing is None or not args.tiles, "--listing goes with the atlas, not --tiles")
+    spec = hatch_spec(args)
+    tam = bake_tam(spec)
+    atlas, listing = tam_atlas(tam)
+    listing = {"image": args.output.name, **listing, "spec": asdict(spec)}
+
+    def png(grey: np.ndarray) -> bytes:
+        return encode_png(np.repeat(np.where(grey[..., None] > 0.5, 255, 0).astype(np.uint8), 3, axis=2))
+
+    files: list[tuple[Path, bytes]] = []
+    if args.tiles:
+        for m, levels in enumerate(tam_images(tam)):
+            for k, image in enumerate(levels):
+                files.append((args.output.with_name(f"{args.output.stem}_t{k}_m{m}.png"), png(image)))
+        listing.pop("image")
+        for level in listing["levels"]:
+            for tile in level["tiles"]:
+                tile["image"] = files[tile["mip"] * len(spec.tones) + listing["levels"].index(level)][0].name
+    else:
+        files.append((args.output, png(atlas)))
+    listing_path = args.listing or args.output.with_suffix(".json")
+    files.append((listing_path, (json.dumps(listing, indent=2) + "\n").encode()))
+    for path, data in files:  # everything is computed: only now write (each file atomically)
+        write_atomic(path, data)
+    for path, _ in files:
+        ui.info(str(path))
+    return {"hatching": True, "tones": list(spec.tones), "coverage": tam.coverage.round(4).tolist(),
+            "sizes": tam.sizes, "files": [str(path) for path, _ in files], "listing": str(listing_path)}
 
 
 def _embed(args: argparse.Namespace, ui: Any) -> tuple[Any, Path, dict[str, Any]]:

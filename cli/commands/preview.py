@@ -64,6 +64,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help="--ramp FILE: factor applied to the lookup (2 for a TF2-style lightwarp; default 1)")
     shading.add_argument("--spec", action="store_true", help="hard specular step(0.5, pow(N.H, 48))")
     shading.add_argument("--rim", action="store_true", help="Fresnel rim smoothstep(0.55, 1, 1 - N.V)")
+    shading.add_argument("--style", choices=("toon", "hatching", "dither"), default="toon",
+                         help="toon (bands), hatching (a tonal art map read by the shade) or dither (1-bit)")
+    shading.add_argument("--dither", choices=("bayer", "blue-noise"), default="bayer",
+                         help="--style dither: threshold map, ordered 8x8 Bayer or 64x64 blue noise (default bayer)")
+    shading.add_argument("--tam", type=Path, metavar="TAM.json",
+                         help="--style hatching: the listing bake-ramp --hatching wrote (default: its default TAM)")
+    shading.add_argument("--hatch-scale", type=float, default=256.0, metavar="PX",
+                         help="--style hatching: screen pixels one TAM tile spans (default 256)")
+    shading.add_argument("--hatch-uv", type=float, metavar="TILES",
+                         help="--style hatching: map the TAM by the mesh's TEXCOORD, TILES per UV unit")
+    shading.add_argument("--ink-color", default="#120e17", metavar="COLOUR", help="hatching/dither ink (#120e17)")
+    shading.add_argument("--paper-color", default="#ffffff", metavar="COLOUR", help="dither paper (#ffffff)")
 
     outline = parser.add_argument_group("outlines")
     outline.add_argument("--outline", default="hull", metavar="MODES",
@@ -166,7 +178,8 @@ def render_options(args: argparse.Namespace) -> RenderOptions:
     require(args.samples == "auto" or (samples is not None and samples >= 0),
             f"--samples must be auto or a whole number >= 0, got {args.samples!r}")
     require(args.normals_length is None or args.normals_length > 0, "--normals-length must be positive")
-    return RenderOptions(
+    style = _style_options(args)
+    return RenderOptions(**style,
         size=parse_size(args.size),
         background=parse_rgba(args.background, "--background"),
         light_direction=parse_floats(args.light, 3, "--light"),
@@ -188,6 +201,26 @@ def render_options(args: argparse.Namespace) -> RenderOptions:
         normals=args.normals or "none",
         normals_length=args.normals_length,
     )
+
+
+def _style_options(args: argparse.Namespace) -> dict[str, Any]:
+    """RenderOptions fields of --style and its options (the TAM baked from --tam's recorded spec)."""
+    require(args.tam is None or args.style == "hatching", "--tam goes with --style hatching")
+    require(args.hatch_scale > 0 and (args.hatch_uv is None or args.hatch_uv > 0), "hatch scales must be positive")
+    tam = None
+    if args.tam is not None:
+        import json
+
+        from toonprep.ramp.hatching import bake_tam, spec_from_listing
+
+        try:
+            listing = json.loads(args.tam.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ToonprepError(f"cannot read the TAM listing {args.tam}: {err}") from None
+        tam = bake_tam(spec_from_listing(listing, f"{args.tam}: "))
+    return dict(style=args.style, dither=args.dither, hatching=tam, hatch_tile_pixels=args.hatch_scale,
+                hatch_uv_scale=args.hatch_uv, ink_color=parse_rgba(args.ink_color, "--ink-color")[:3],
+                paper_color=parse_rgba(args.paper_color, "--paper-color")[:3])
 
 
 def _int_or_none(text: str) -> int | None:

@@ -184,6 +184,15 @@ class RenderOptions:
     normals: str = "none"
     normals_length: float | None = None
     normals_color: tuple[float, float, float, float] = (0.1, 0.55, 1.0, 1.0)
+    # Styles past the bands (shaders/hatching.glsl, shaders/dither.glsl); the shade they read is the diffuse
+    # term above (bands or ramp). style: "toon", "hatching" or "dither".
+    style: str = "toon"
+    hatching: Any = None            # a toonprep.ramp.hatching.Tam; None: the default TAM (HatchSpec())
+    hatch_tile_pixels: float = 256.0    # screen-space hatching: pixels one TAM tile spans (TAM size: 1:1)
+    hatch_uv_scale: float | None = None  # tiles per TEXCOORD unit instead of screen space
+    dither: str = "bayer"           # "bayer" (8x8, in the shader) or "blue-noise" (toonprep.ramp.dither)
+    ink_color: tuple[float, float, float] = (0.07, 0.05, 0.09)
+    paper_color: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @dataclass(eq=False)
@@ -333,6 +342,7 @@ class Renderer:
         self._fullscreen = {name: self.ctx.vertex_array(self._programs[name], []) for name in ("edges", "encode")}
         self._targets: _Targets | None = None
         self._ramp: tuple[Ramp, moderngl.Texture] | None = None
+        self._style_textures: dict[str, tuple[Any, moderngl.Texture]] = {}
 
     def alive(self) -> bool:
         """Whether the context still works (can make a buffer)."""
@@ -609,6 +619,7 @@ class Renderer:
         _set(program, "u_rim_color", _srgb_to_linear(options.rim_color))
         _set(program, "u_base_color_texture", 0)
         _set(program, "u_ramp", 1)
+        self._set_style(program, options)
         shared_ramp = (options.ramp, self._options_ramp(options.ramp)) if options.ramp is not None else None
         for item in scene.items:
             if item.double_sided:
@@ -689,6 +700,45 @@ class Renderer:
             _set(program, "u_outline_tangent_space", item.outline_tangent_space)
             _set(program, "u_outline_unorm", item.outline_unorm)
             item.normals.render(self._mgl.POINTS)
+
+    def _set_style(self, program, options: RenderOptions) -> None:
+        """Uniforms and textures of hatching.glsl / dither.glsl (units 4 and 5, always bound: distinct types)."""
+        from toonprep.preview import styles
+
+        require(options.style in styles.STYLES, f"style must be one of {', '.join(styles.STYLES)}")
+        require(options.dither in styles.DITHERS, f"dither must be one of {', '.join(styles.DITHERS)}")
+        _set(program, "u_style", styles.STYLES.index(options.style))
+        _set(program, "u_tam", 4)
+        _set(program, "u_blue_noise", 5)
+        _set(program, "u_ink_color", _srgb_to_linear(options.ink_color))
+        _set(program, "u_paper_color", _srgb_to_linear(options.paper_color))
+        tam = options.hatching if options.style == "hatching" else None
+        if options.style == "hatching" and tam is None:
+            tam = styles.default_tam()
+        tam_texture = self._style_texture("tam", tam, styles.tam_texture)
+        tam_texture.use(4)
+        blue = self._style_texture("blue", styles.blue_noise_map() if options.dither == "blue-noise" else None,
+                                   styles.threshold_texture)
+        blue.use(5)
+        _set(program, "u_dither_blue_noise", options.dither == "blue-noise")
+        if tam is not None:
+            tones = list(tam.spec.tones) + [1.0] * (16 - len(tam.spec.tones))
+            _set(program, "u_tam_levels", len(tam.spec.tones))
+            _set(program, "u_tam_tones", tuple(tones))
+            _set(program, "u_tam_mips", len(tam.ink))
+            _set(program, "u_tam_size", float(tam.spec.size))
+        _set(program, "u_hatch_screen_space", options.hatch_uv_scale is None)
+        _set(program, "u_hatch_tile_pixels", float(options.hatch_tile_pixels))
+        _set(program, "u_hatch_uv_scale", float(options.hatch_uv_scale or 1.0))
+
+    def _style_texture(self, key: str, source, make) -> moderngl.Texture:
+        """The texture ``make(ctx, source)`` of a style input, made again only when another object comes."""
+        held = self._style_textures.get(key)
+        if held is None or held[0] is not source:
+            if held is not None:
+                held[1].release()
+            held = self._style_textures[key] = (source, make(self.ctx, source))
+        return held[1]
 
     def _options_ramp(self, ramp: Ramp) -> moderngl.Texture:
         """The texture of ``RenderOptions.ramp``, uploaded again only when another Ramp object comes."""
