@@ -9,7 +9,8 @@ its letter keys swallowed), so every key does only what :data:`VIEW_KEYS` says.
 
 Panels: one model fills the window; with two, the window is split in two panels of half its width, drawn with one
 camera framing both (as ``preview --compare``), so orbiting turns both. While a mouse button is held the frame is
-drawn without MSAA (llvmpipe's MSAA costs per triangle); on release the full frame follows.
+drawn without MSAA (llvmpipe's MSAA costs per triangle), and at half the pixels a side when a still frame takes
+longer than :data:`DRAG_FRAME_BUDGET`, with the HUD left as it was; on release the full frame follows.
 
 Mouse: left drag orbits, shift + left (or middle) drag pans, right drag or the wheel zooms, ctrl + left drag turns
 the light direction. :class:`toonprep.paint.window.PaintWindow` adds the brush on top (paint = view + brush).
@@ -52,6 +53,8 @@ VIEW_KEYS = {
     "l": "light from the camera", "r": "start view", "h": "HUD on/off", "F12": "screenshot",
     "q": "close", "Escape": "close",
 }
+#: A still frame slower than this (seconds) makes the drag frames render half the pixels a side.
+DRAG_FRAME_BUDGET = 1.0 / 20.0
 _MOUSE_HELP = "drag: orbit   shift+drag: pan   right drag/wheel: zoom   ctrl+drag: light"
 _TIME_STEP = 1.0 / 30.0
 
@@ -141,6 +144,7 @@ class ToonWindow:
         self._last_poll = 0.0
         self._last_tick = time.perf_counter()
         self.frames = 0
+        self._drag_scale = 1.0
         self._gl = ThreadPoolExecutor(1, thread_name_prefix="toonprep-gl")
         self.renderer: Renderer = self.on_gl(Renderer)
         for panel in self.panels:
@@ -215,14 +219,25 @@ class ToonWindow:
         return float(np.linalg.norm(np.subtract(camera.eye, camera.target)))
 
     # ------------------------------------------------------------------------------------------------ pictures
-    def frame(self, fast: bool = False) -> np.ndarray:
-        """The window's picture without overlays: (H, W, 4) uint8 sRGB, panels side by side (``fast``: no MSAA)."""
-        options = dataclasses.replace(self.options, size=self.panel_size)
+    def frame(self, fast: bool = False, scale: float = 1.0) -> np.ndarray:
+        """The window's picture without overlays: (H, W, 4) uint8 sRGB, panels side by side (``fast``: no MSAA).
+
+        ``scale`` < 1 renders that fraction of the window's pixels a side (outline widths in pixels scaled alike), for
+        the drag frames of a slow machine; the window stretches it. 1 is the picture ``preview_command`` renders.
+        """
+        width, height = self.panel_size
+        options = dataclasses.replace(self.options, size=(max(int(width * scale), 1), max(int(height * scale), 1)))
         if fast:
             options = dataclasses.replace(options, samples=0)
+        if scale != 1.0:
+            options = dataclasses.replace(options, silhouette_width=options.silhouette_width * scale,
+                                          outline_width=options.outline_width * (
+                                              scale if options.outline_width_space == "screen" else 1.0))
         camera = self.camera()
         pictures = [self.on_gl(self.renderer.render, p.scene, camera, options) for p in self.panels]
         image = pictures[0] if len(pictures) == 1 else np.concatenate(pictures, axis=1)
+        if scale != 1.0:
+            return image
         width, height = self.options.size
         if image.shape[1] != width:  # an odd width split in two: the last column repeats
             image = np.concatenate([image, image[:, -1:]], axis=1)
@@ -352,19 +367,26 @@ class ToonWindow:
         width, height = self.window.GetSize()
         if (width, height) != tuple(self.options.size) and width > 0 and height > 0:
             self.options = dataclasses.replace(self.options, size=(width, height))
-        self._show(self.frame(fast=self._drag is not None))
-        self._update_overlays()
+        dragging = self._drag is not None
+        started = time.perf_counter()
+        image = self.frame(fast=dragging, scale=self._drag_scale if dragging else 1.0)
+        if not dragging:  # a still frame slower than 1/20 s: drag frames at half the pixels a side
+            self._drag_scale = 0.5 if time.perf_counter() - started > DRAG_FRAME_BUDGET else 1.0
+        self._texture.SetInterpolate(image.shape[1] != self.options.size[0])
+        self._show(image)
+        if not dragging:  # text is rasterised anew when it changes: the HUD waits for the release
+            self._update_overlays()
         self.window.Render()
         self.frames += 1
         self._dirty = False
 
     def _update_overlays(self) -> None:
         self._hud.SetVisibility(self._show_hud)
-        self._hud.SetInput(self.hud_text())
+        _set_text(self._hud, self.hud_text())
         width, height = self.panel_size
         for i, (label, panel) in enumerate(zip(self._labels, self.panels, strict=True)):
             label.SetVisibility(self._show_hud)
-            label.SetInput(self.panel_label(panel))
+            _set_text(label, self.panel_label(panel))
             label.SetPosition(i * width + 6, height - 6)
 
     def panel_label(self, panel: Panel) -> str:
@@ -670,6 +692,12 @@ class ToonWindow:
             self.state.morph[node] = weights
             self.rebuild()
         self._message = f"morph target {target} of node {node}: weight {weights[target]:.2f}"
+
+
+def _set_text(actor: Any, text: str) -> None:
+    """Set a text actor's text only when it changed (VTK rasterises it again on every SetInput)."""
+    if actor.GetInput() != text:
+        actor.SetInput(text)
 
 
 def _num(value: float) -> str:

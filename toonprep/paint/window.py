@@ -149,25 +149,27 @@ class PaintWindow(ToonWindow):
             local = rows[(rows >= part.start) & (rows < part.start + part.count)] - part.start
             if local.size == 0:
                 continue
+            first, last = int(local.min()), int(local.max()) + 1  # one contiguous span of the buffer
+            span = np.arange(first, last)
             if self.display == "mask":
-                data = mask_colours(self.session.mask(self.brush.channel)[part.rows])
-                writes.append((gpu.buffers["in_color"], data))
+                data = mask_colours(self.session.mask(self.brush.channel)[part.start + span])
+                writes.append((gpu.buffers["in_color"], data, first * 16))
             else:
-                writes.append((gpu.buffers["in_normal"], object_normals(self.session, part)))
+                writes.append((gpu.buffers["in_normal"], object_normals(self.session, part, span), first * 12))
         if writes:
             self.on_gl(self._write_buffers, writes)
         self._dirty = True
 
     def _write_buffers(self, writes: list) -> None:
         with self.renderer.ctx:  # current only inside: the renderer releases its context after each call
-            for buffer, data in writes:
-                buffer.write(np.ascontiguousarray(data).tobytes())
+            for buffer, data, offset in writes:
+                buffer.write(np.ascontiguousarray(data).tobytes(), offset=offset)
 
-    def frame(self, fast: bool = False) -> np.ndarray:
+    def frame(self, fast: bool = False, scale: float = 1.0) -> np.ndarray:
         if self._light_from_camera:
             camera = self.camera()
             self.options.light_direction = tuple(float(v) for v in np.subtract(camera.eye, camera.target))
-        return super().frame(fast)
+        return super().frame(fast, scale)
 
     def extra_hud_lines(self) -> list[str]:
         b, s = self.brush, self.session
