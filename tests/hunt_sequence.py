@@ -22,7 +22,8 @@ independent reader of :mod:`hunt_oracle`:
    meant to get are accepted (:data:`EXPECTED_REFUSALS`);
 4. re-running a normal step with the options of its last run changes no NORMAL, whatever came after it (normal
    edits are layers: a rerun recomputes its own layer and re-applies the later ones, paint included), unless a
-   layer below it changed since (then it was carried onto a new start, and recomputing it may differ);
+   layer below it changed since (then it was carried onto a new start, and recomputing it may differ) or a step
+   wrote the channels its mask reads;
 5. a save writes what the document holds, a .glb output holds every byte (no external file), and no save changes
    a file an earlier output in the folder still needs;
 6. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
@@ -305,6 +306,9 @@ class Session:
         """Update what may differ from the input after ``action``; return what ``action`` alone may change."""
         name = action["step"]
         step = oracle.Allowance()
+        if name in ("bake-outline-normals", "remove-bake", "paint"):  # they write the channels masks read
+            self.stale |= {key for key, options in self.normal_runs.items()
+                           if options.get("mask") and not options["mask"].startswith("joint:")}
         if name == "bake-outline-normals":
             step = self._bake_allowance(action["options"], before)
         elif name == "remove-bake":

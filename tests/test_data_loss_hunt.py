@@ -159,7 +159,10 @@ def transfer_options(draw: st.DrawFn) -> dict:
     proxy = draw(st.sampled_from(["sphere", "ellipsoid", "capsule", "cylinder", "plane", "box", "smoothed:5",
                                   *[f"mesh:{p}" for p in MESH_PROXIES]]))
     mapping = draw(st.sampled_from(["nearest-interpolated", "projected", "nearest-vertex"]))
-    return {"proxy": proxy, "mapping": mapping, **draw(selection())}
+    options = {"proxy": proxy, "mapping": mapping, **draw(selection())}
+    if not proxy.startswith(("mesh:", "smoothed")) and draw(st.booleans()):
+        options["fit"] = True
+    return options
 
 
 @st.composite
