@@ -266,6 +266,35 @@ def test_animation_keys_pose_the_model_as_preview_pose(xserver, tmp_path):
         window.kill()
 
 
+def test_morph_weight_keys_change_the_shape_and_are_never_saved(xserver, tmp_path):
+    from conftest import MODELS
+
+    source = MODELS / "AnimatedMorphCube.glb"
+    if not source.is_file():
+        pytest.skip("real model corpus not found")
+    before_bytes = source.read_bytes()
+    window = Window(xserver, ["view", str(source), "--size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-dir",
+                              str(tmp_path)], "toonprep view", tmp_path)
+    try:
+        window.keys("h")
+        rest = window.picture()
+        window.keys(*["Prior"] * 10)  # the first target's weight to 1
+        command = window.shot(tmp_path, 1)
+        assert "# morph weights changed in the window" in command
+        assert changed_fraction(window.picture(), rest) > 0.01
+        window.keys(*["Next"] * 10)  # back to 0: the rest shape again
+        window.shot(tmp_path, 2)
+        assert changed_fraction(window.picture(), rest) == 0.0
+        window.close("q")
+    finally:
+        window.kill()
+    assert source.read_bytes() == before_bytes
+
+
+def changed_fraction(a: np.ndarray, b: np.ndarray) -> float:
+    return float((np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > 30).mean())
+
+
 @pytest.mark.parametrize("display", [None, ":987"])
 def test_no_display_is_one_line_and_exit_2(tmp_path, display):
     model = shapes_document(tmp_path / "m.glb")
