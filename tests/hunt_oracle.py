@@ -258,7 +258,8 @@ def same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f" and b.dtype.kind == "f"))
 
 
-def _describe(a: np.ndarray, b: np.ndarray) -> str:
+def describe(a: np.ndarray, b: np.ndarray) -> str:
+    """Where two arrays differ, in a few words."""
     if a.shape != b.shape:
         return f"shape {a.shape} -> {b.shape}"
     differ = ~np.isclose(a, b, rtol=0, atol=0, equal_nan=True) if a.dtype.kind == "f" else a != b
@@ -406,10 +407,10 @@ def _compare_primitive(where: str, before: dict[str, Any], after: dict[str, Any]
                 problems.append(f"{where}: {semantic} shape {values.shape} -> {kept.shape}")
             elif not same(values[:, others], kept[:, others]):
                 problems.append(f"{where}: {semantic} components {others} changed: "
-                                f"{_describe(values[:, others], kept[:, others])}")
+                                f"{describe(values[:, others], kept[:, others])}")
             continue
         if not same(values, kept):
-            problems.append(f"{where}: {semantic} changed: {_describe(values, kept)}")
+            problems.append(f"{where}: {semantic} changed: {describe(values, kept)}")
     if len(before["targets"]) != len(after["targets"]):
         problems.append(f"{where}: {len(before['targets'])} morph targets became {len(after['targets'])}")
         return problems
@@ -420,7 +421,7 @@ def _compare_primitive(where: str, before: dict[str, Any], after: dict[str, Any]
             if semantic not in other:
                 problems.append(f"{where}: morph target {t} lost {semantic}")
             elif not same(values, other[semantic]):
-                problems.append(f"{where}: morph target {t} {semantic} changed: {_describe(values, other[semantic])}")
+                problems.append(f"{where}: morph target {t} {semantic} changed: {describe(values, other[semantic])}")
     return problems
 
 

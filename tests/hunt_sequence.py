@@ -24,9 +24,11 @@ independent reader of :mod:`hunt_oracle`:
    edits are layers: a rerun recomputes its own layer and re-applies the later ones, paint included), unless a
    layer below it changed since (then it was carried onto a new start, and recomputing it may differ) or a step
    wrote the channels its mask reads;
-5. a save writes what the document holds, a .glb output holds every byte (no external file), and no save changes
+5. a channel a bake replaced (input data with overwrite, a painted mask, a neutral set it reused) is back as it
+   was when the bake moves to another target or is removed;
+6. a save writes what the document holds, a .glb output holds every byte (no external file), and no save changes
    a file an earlier output in the folder still needs;
-6. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
+7. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
    actions on a fresh load gives the same bytes.
 
 Problems are collected as lines in ``Session.problems`` (``step N (action): what``), not raised, so one run reports
@@ -235,6 +237,8 @@ class Session:
         self.widths: set[str] = set()  # COLOR channels whose alpha holds a width toonprep knows (painted, baked)
         self.overwritten: set[str] = set()  # input channels a bake replaced with overwrite, until it moves away
         self.kept_alpha: list[tuple[tuple[int, int], str, float]] = []  # (primitive, COLOR_n, quantum) this step
+        self.replaced: dict[str, Path] = {}  # channel the bake now in the file replaced -> snapshot before that
+        self.due_back: list[tuple[str, Path]] = []  # replaced channels this step must have put back
         self.previous = self._snapshot("start")
 
     # -------------------------------------------------------------------------------------------- running
@@ -271,6 +275,9 @@ class Session:
             self.problems.append(f"{where}: vs the step before: {line}")
         if action["step"] in NORMAL_STEPS:
             self._check_rerun(where, action, old, new, runs_before, stale_before)
+        for channel, snapshot in self.due_back:
+            self._check_restored(where, channel, oracle.read_asset(snapshot), new)
+        self.due_back = []
         for (m, p), channel, quantum in self.kept_alpha:
             before_alpha = oracle.primitive_content(old, m, p)["attributes"].get(channel)
             after_alpha = oracle.primitive_content(new, m, p)["attributes"].get(channel)
@@ -332,6 +339,7 @@ class Session:
                     semantic, component = _mask_channel(stroke.get("channel", "color.a"))
                     step.allow(semantic)
                     self.allowance.allow(semantic, None if component is None else {component})
+                    self.replaced.pop(semantic, None)  # painted over the bake: what comes back is toonprep's call
                     if component == 3:
                         self.widths.add(semantic)
                 else:
@@ -384,6 +392,12 @@ class Session:
         self.overwritten = {c for c in self.overwritten if c == channel}  # a bake elsewhere gives the rest back
         if options is not None and options.get("overwrite"):
             self.overwritten.add(channel)
+        for replaced in [c for c in self.replaced if c != channel]:  # the bake moved away: C must come back
+            self.due_back.append((replaced, self.replaced.pop(replaced)))
+        if channel and channel not in self.replaced and any(
+                channel in prim.get("attributes", {}) for mesh in old.json.get("meshes", [])
+                for prim in mesh.get("primitives", [])):
+            self.replaced[channel] = before  # what the bake replaces now (input data, paint, a neutral set)
         self.bake = options
         return step
 
@@ -412,6 +426,19 @@ class Session:
                     self.problems.append(f"{where}: re-running {key} with the same options changed NORMAL of mesh "
                                          f"{m} primitive {p} (steps in between: {between})")
                     return
+
+    def _check_restored(self, where: str, channel: str, then: oracle.Asset, now: oracle.Asset) -> None:
+        """A channel a bake replaced (with overwrite, or one toonprep could reuse) is back as it was before."""
+        for m, mesh in enumerate(then.json.get("meshes", [])):
+            if oracle.is_owned(mesh):
+                continue
+            for p in range(len(mesh["primitives"])):
+                was = oracle.primitive_content(then, m, p)["attributes"].get(channel)
+                back = oracle.primitive_content(now, m, p)["attributes"].get(channel)
+                if was is not None and not oracle.same(was, back):
+                    state = "is gone" if back is None else f"differs: {oracle.describe(was, back)}"
+                    self.problems.append(f"{where}: mesh {m} primitive {p}: {channel}, which the bake had replaced, "
+                                         f"did not come back as it was ({state})")
 
     def _check_save(self, where: str, action: dict[str, Any], snapshot: Path) -> None:
         path = self.outputs_dir / action["name"]
