@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "inspect",
     "check",
     "bake_outline_normals",
+    "bake_masks",
     "build_adjacency",
     "extract_edges",
     "transfer_normals",

@@ -17,6 +17,7 @@ from ..errors import ToonprepError
 
 STEPS: dict[str, str] = {
     "bake-outline-normals": "toonprep.steps.bake_outline_normals",
+    "bake-masks": "toonprep.steps.bake_masks",
     "build-adjacency": "toonprep.steps.build_adjacency",
     "extract-edges": "toonprep.steps.extract_edges",
     "transfer-normals": "toonprep.steps.transfer_normals",

@@ -1,0 +1,463 @@
+"""Bake the Guilty-Gear vertex-colour masks: a shadow-threshold offset and an outline-width scale, in COLOR_N.
+
+Arc System Works' Guilty Gear Xrd (GDC 2015) steers its toon look with per-vertex colours artists paint: R biases
+the light/shadow threshold (areas that fall into shadow sooner), A scales the outline width (thin at tips and inner
+corners). This step computes a first version to paint over (``toonprep paint``):
+
+* ``shadow_offset="ao"``: per-vertex ambient occlusion ``o`` in [0, 1] (:func:`toonprep.geometry.occlusion.
+  ambient_occlusion`: ``rays`` cosine-weighted rays within ``max_distance``), stored as
+  ``offset = 0.5 - 0.5 * offset_strength * o``: 0.5 is neutral, lower falls into shadow sooner. A shader reads
+  it as ``N.L + (2 * offset - 1)`` (toon.frag, toonprep-three.js), so a fully occluded vertex with strength 1 is in
+  shadow whatever the light.
+* ``outline_width``: ``curvature`` (the largest principal curvature magnitude ``|k|`` from libigl,
+  :mod:`toonprep.geometry.curvature`; ``t = |k| / q95``, thin where it bends most), ``thickness`` (median inward
+  ray distance, :func:`toonprep.geometry.occlusion.thickness`; ``t = d / q95``, thin where the shape is thin) or
+  ``ao`` (``t = o``, thin in occluded corners); ``q95`` is the mesh's 95th percentile, so the mapping does not
+  depend on the model's units. ``width = hi - (hi - lo) * t`` for curvature and ao, ``lo + (hi - lo) * t`` for
+  thickness, with ``t`` clamped to [0, 1] and ``(lo, hi) = width_range``.
+
+Everything is computed per glTF mesh (all its triangle primitives together, object space, base pose), on the mesh
+welded by position (:func:`toonprep.geometry.weld.weld_positions`), so every copy of a split vertex gets one value.
+
+Where (``offset_channel`` / ``width_channel``, ``color[:N].c``, both in one COLOR set; the ``guilty-gear`` preset
+and the default: ``color:0.r`` and ``color:0.a``): only those components are written, the others keep what the set
+holds (white for a new set). A new set is unorm8 (``encoding``); an existing one keeps its encoding (a VEC3 becomes
+VEC4 with alpha 1).
+
+Safety (the rules of bake-outline-normals): a component holds data unless the set is absent or constant white, an
+earlier bake-masks wrote it, or ``toonprep paint`` created the set and did not paint it; writing a component that
+holds data (vertex colours, a mask paint painted, bake-outline-normals' channel) needs ``overwrite``. The set as it
+was before the first bake is kept in ``primitive.extras.toonprep["masks.original.COLOR_N"]`` (the same accessor,
+no copy) and put back by :func:`remove` or when a later bake writes another set. What the bake wrote is recorded in
+``primitive.extras.toonprep.masks`` = ``{"channel", "components", "accessor"}`` (the set's values as baked: the
+set's own accessor, or a copy where vertices painted since keep their paint).
+Layering: on a re-bake, a vertex whose component no longer holds the baked value (someone painted it since) keeps
+its paint unless ``overwrite``; the others get the new bake. So a re-bake with the same options gives the same file
+byte for byte, and paint over a bake survives re-baking.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from toonprep.errors import ToonprepError, require
+from toonprep.geometry.encodings import quantize_unorm
+from toonprep.geometry.normals import vertex_normals
+from toonprep.geometry.weld import weld_positions
+from toonprep.gltf import Document, Primitive
+
+# The channel rules of bake-outline-normals, shared rather than repeated.
+from toonprep.steps.bake_outline_normals import _insert, _neutral_set, _painted, _what
+from toonprep.steps.bake_outline_normals import _record as _outline_record
+
+NAME = "bake-masks"
+RECORD = "masks"
+_ORIGINAL = f"{RECORD}.original."
+SHADOW_OFFSETS = ("ao",)
+OUTLINE_WIDTHS = ("curvature", "thickness", "ao")
+ENCODINGS = ("unorm8", "unorm16", "float")
+PRESETS: dict[str, dict[str, Any]] = {
+    "guilty-gear": {"offset_channel": "color:0.r", "width_channel": "color:0.a"},
+}
+#: How a shader reads the masks (the previewer's toon.frag / outline_hull.vert and toonprep-three.js do this).
+DECODE = {
+    "offset": "N.L' = N.L + (2 * offset - 1) (0.5 neutral; then bands or ramp as usual)",
+    "width": "hull width = outline width * width",
+}
+_CHANNEL = re.compile(r"color(?::(\d+))?\.([rgba])")
+UNSIGNED_BYTE, UNSIGNED_SHORT, FLOAT = 5121, 5123, 5126
+
+
+@dataclass
+class Options:
+    """What to bake and where.
+
+    ``shadow_offset``: ``ao`` or None. ``outline_width``: ``curvature``, ``thickness``, ``ao`` or None (at least
+    one of the two). ``preset``: ``guilty-gear`` (R offset, A width of COLOR_0; also the default). ``offset_channel``
+    / ``width_channel``: ``color[:N].c`` (c in rgba; one COLOR set for both). ``rays``: rays per vertex (64).
+    ``max_distance``: occlusion range in model units (None: a quarter of the mesh's bounding diagonal).
+    ``offset_strength``: in [0, 1], how far full occlusion moves the offset from 0.5 (1: to 0). ``width_range``:
+    (lo, hi) in [0, 1] the width mask spans (0.2, 1). ``curvature_radius``: rings libigl fits the quadric over (5).
+    ``thickness_cone``: half-angle in degrees of the inward rays (30). ``seed``: of the ray rotations (0).
+    ``encoding``: of a new COLOR set (unorm8). ``overwrite``: write components that hold data, and re-bake
+    vertices painted since (default False).
+    """
+
+    shadow_offset: str | None = None
+    outline_width: str | None = None
+    preset: str | None = None
+    offset_channel: str | None = None
+    width_channel: str | None = None
+    rays: int = 64
+    max_distance: float | None = None
+    offset_strength: float = 1.0
+    width_range: tuple[float, float] = (0.2, 1.0)
+    curvature_radius: int = 5
+    thickness_cone: float = 30.0
+    seed: int = 0
+    encoding: str = "unorm8"
+    overwrite: bool = False
+
+
+@dataclass(frozen=True)
+class Plan:
+    channel: str  # COLOR_N
+    set_index: int
+    components: dict[str, int]  # "offset"/"width" -> component index
+
+
+def plan_of(options: Options) -> Plan:
+    """Resolve and check ``options`` (a :class:`ToonprepError` names the bad one)."""
+    require(options.shadow_offset is not None or options.outline_width is not None,
+            "nothing to bake: give a shadow offset (ao) and/or an outline width (curvature, thickness, ao)")
+    require(options.shadow_offset in (None, *SHADOW_OFFSETS),
+            f"shadow offset must be one of {', '.join(SHADOW_OFFSETS)}, got {options.shadow_offset!r}")
+    require(options.outline_width in (None, *OUTLINE_WIDTHS),
+            f"outline width must be one of {', '.join(OUTLINE_WIDTHS)}, got {options.outline_width!r}")
+    preset = PRESETS["guilty-gear"]
+    if options.preset is not None:
+        require(options.preset in PRESETS, f"unknown preset {options.preset!r}; presets: {', '.join(PRESETS)}")
+        preset = PRESETS[options.preset]
+    wanted = {"offset": options.shadow_offset, "width": options.outline_width}
+    sets, components = set(), {}
+    for mask, text in (("offset", options.offset_channel or preset["offset_channel"]),
+                       ("width", options.width_channel or preset["width_channel"])):
+        match = _CHANNEL.fullmatch(str(text))
+        require(match is not None, f"{mask} channel must be color[:N].r|g|b|a, got {text!r}")
+        if wanted[mask] is not None:
+            sets.add(int(match.group(1) or 0))
+            components[mask] = "rgba".index(match.group(2))
+    require(len(sets) == 1, "the offset and width masks go in one COLOR set")
+    require(len(set(components.values())) == len(components), "the offset and width masks need different components")
+    require(int(options.rays) >= 1, f"rays must be >= 1, got {options.rays}")
+    require(options.max_distance is None or (math.isfinite(options.max_distance) and options.max_distance > 0),
+            f"max distance must be > 0, got {options.max_distance}")
+    require(0.0 <= options.offset_strength <= 1.0, f"offset strength must lie in [0, 1], got {options.offset_strength}")
+    lo, hi = (float(v) for v in options.width_range)
+    require(0.0 <= lo <= hi <= 1.0, f"width range must be lo:hi with 0 <= lo <= hi <= 1, got {lo}:{hi}")
+    require(int(options.curvature_radius) >= 1, "curvature radius must be >= 1 ring")
+    require(0.0 <= options.thickness_cone < 90.0, "thickness cone must lie in [0, 90) degrees")
+    require(options.encoding in ENCODINGS, f"encoding must be one of {', '.join(ENCODINGS)}")
+    number = sets.pop()
+    return Plan(f"COLOR_{number}", number, components)
+
+
+# ------------------------------------------------------------------------------------------------ computing
+def compute_masks(positions: np.ndarray, triangles: np.ndarray, normals: np.ndarray, options: Options
+                  ) -> dict[str, np.ndarray]:
+    """The mask values (float64 in [0, 1]) of one mesh: ``{"offset": (n,), "width": (n,)}`` for those asked for.
+    ``normals``: lighting normals (the hemisphere of the occlusion rays, the inward direction of thickness)."""
+    from toonprep.geometry.occlusion import ambient_occlusion, thickness
+
+    points = np.asarray(positions, np.float64)
+    groups, _ = weld_positions(points, 0.0)
+    diagonal = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) if len(points) else 1.0
+    reach = options.max_distance if options.max_distance is not None else 0.25 * (diagonal or 1.0)
+    unit = np.asarray(normals, np.float64)
+    occlusion: np.ndarray | None = None
+
+    def ao() -> np.ndarray:
+        nonlocal occlusion
+        if occlusion is None:
+            occlusion = _per_group(ambient_occlusion(points, triangles, unit, options.rays, reach, options.seed),
+                                   groups)
+        return occlusion
+
+    out: dict[str, np.ndarray] = {}
+    if options.shadow_offset == "ao":
+        out["offset"] = 0.5 - 0.5 * options.offset_strength * ao()
+    lo, hi = (float(v) for v in options.width_range)
+    if options.outline_width == "ao":
+        out["width"] = hi - (hi - lo) * ao()
+    elif options.outline_width == "curvature":
+        from toonprep.geometry.curvature import principal_curvatures
+
+        k_max, k_min = principal_curvatures(points, triangles, groups, options.curvature_radius)
+        bend = np.maximum(np.abs(k_max), np.abs(k_min))
+        out["width"] = hi - (hi - lo) * _normalised(bend)
+    elif options.outline_width == "thickness":
+        depth = _per_group(thickness(points, triangles, unit, options.rays, options.thickness_cone, options.seed),
+                           groups)
+        out["width"] = lo + (hi - lo) * np.where(np.isfinite(depth), _normalised(depth), 1.0)
+    return out
+
+
+def _per_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """The mean over the copies of each position, for every copy (split vertices get one value)."""
+    g = int(groups.max()) + 1 if len(groups) else 0
+    finite = np.isfinite(values)
+    total = np.bincount(groups, np.where(finite, values, 0.0), g)
+    count = np.bincount(groups, finite.astype(np.float64), g)
+    mean = np.divide(total, count, out=np.full(g, np.inf), where=count > 0)
+    return mean[groups]
+
+
+def _normalised(values: np.ndarray) -> np.ndarray:
+    """``values / q95`` clamped to [0, 1] (q95: the 95th percentile of the finite values; 0 where it is 0)."""
+    finite = values[np.isfinite(values)]
+    scale = float(np.percentile(finite, 95)) if finite.size else 0.0
+    if scale <= 0.0:
+        return np.zeros_like(values)
+    return np.clip(np.where(np.isfinite(values), values, scale) / scale, 0.0, 1.0)
+
+
+# ------------------------------------------------------------------------------------------------ applying
+def apply(doc: Document, options: Options) -> dict[str, Any]:
+    """Bake into every triangle primitive with POSITION; returns the report (one row per primitive)."""
+    plan = plan_of(options)
+    prims = [p for p in doc.primitives(triangles_only=True) if "POSITION" in p.attributes and p.vertex_count > 0]
+    for prim in prims:  # every refusal before any change
+        _check(prim, plan, options)
+    by_mesh: dict[int, list[Primitive]] = {}
+    for prim in prims:
+        by_mesh.setdefault(prim.mesh_index, []).append(prim)
+    rows = []
+    for members in by_mesh.values():
+        positions = [p.positions.astype(np.float64) for p in members]
+        normals = [_normals(p) for p in members]
+        offsets = np.cumsum([0] + [len(p) for p in positions])
+        triangles = np.concatenate([p.triangles.astype(np.int64) + offsets[k] for k, p in enumerate(members)])
+        masks = compute_masks(np.concatenate(positions), triangles, np.concatenate(normals), options)
+        for k, prim in enumerate(members):
+            part = {name: values[offsets[k]:offsets[k + 1]] for name, values in masks.items()}
+            rows.append(_store(prim, plan, options, part))
+    doc.record_step(NAME, dataclasses.asdict(options))
+    return {
+        "primitives": rows,
+        "channel": plan.channel,
+        "components": {mask: "rgba"[c] for mask, c in plan.components.items()},
+        "decode": {mask: DECODE[mask] for mask in plan.components},
+        "totals": {"primitives": len(rows), "vertices": sum(r["vertices"] for r in rows),
+                   "kept_painted": sum(r["kept_painted"] for r in rows)},
+    }
+
+
+def _normals(prim: Primitive) -> np.ndarray:
+    normals = prim.normals
+    if normals is None or not np.isfinite(normals).all():
+        return vertex_normals(prim.positions, prim.triangles, "angle").astype(np.float64)
+    return normals.astype(np.float64)
+
+
+def _record(prim: Primitive) -> dict[str, Any] | None:
+    """``extras.toonprep.masks`` where it is whole (another tool may have damaged it: then it is ignored)."""
+    extras = prim.json.get("extras")
+    owned = extras.get("toonprep") if isinstance(extras, dict) else None
+    entry = owned.get(RECORD) if isinstance(owned, dict) else None
+    accessors = len(prim.doc.json.get("accessors", []))
+    if (isinstance(entry, dict) and isinstance(entry.get("channel"), str) and isinstance(entry.get("components"), str)
+            and isinstance(entry.get("accessor"), int) and 0 <= entry["accessor"] < accessors):
+        return entry
+    return None
+
+
+def _original(prim: Primitive, channel: str) -> dict[str, Any] | None:
+    owned = (prim.json.get("extras") or {}).get("toonprep") if isinstance(prim.json.get("extras"), dict) else None
+    entry = owned.get(_ORIGINAL + channel) if isinstance(owned, dict) else None
+    if isinstance(entry, dict) and isinstance(entry.get("accessor"), int) and isinstance(entry.get("position"), int):
+        return entry
+    return None
+
+
+def _occupied(prim: Primitive, channel: str, component: int) -> str | None:
+    """What component ``component`` of ``channel`` holds that needs ``overwrite``; None when it is free."""
+    name = "rgba"[component]
+    record = _record(prim)
+    ours = record is not None and record["channel"] == channel
+    if ours and name in record["components"]:
+        return None  # an earlier bake-masks wrote it (paint over it is layered, see _store)
+    mask = _painted(prim, channel)
+    if mask is not None and name in str(mask.get("components", "")):
+        return f"a mask toonprep paint painted ({channel}.{name})"
+    if ours:
+        original = _original(prim, channel)
+        if original is None:
+            return None  # the bake created the set: its other components are white
+        values = prim.doc.read_accessor(original["accessor"])
+    else:
+        if channel not in prim.attributes:
+            return None
+        outline = _outline_record(prim)
+        if outline is not None and channel in outline.get("channels", []):
+            return "bake-outline-normals' outline normal (rgb) and width (a)"
+        if mask is not None and mask.get("created") is True:
+            return None  # paint made the set and did not paint this component
+        values = prim.attribute(channel)
+    values = _rgba(values, prim.vertex_count) if values.reshape(prim.vertex_count, -1).shape[1] == 4 else values
+    if component >= values.reshape(prim.vertex_count, -1).shape[1]:
+        return None  # a VEC3 colour has no alpha to lose
+    if bool(np.all(values.reshape(prim.vertex_count, -1)[:, component].astype(np.float64) == 1.0)):
+        return None  # white, as exporters write a colour set nobody painted: the identity on the base colour
+    return _what(prim, channel)
+
+
+def _check(prim: Primitive, plan: Plan, options: Options) -> None:
+    channel = plan.channel
+    if channel not in prim.attributes:
+        require(plan.set_index == 0 or f"COLOR_{plan.set_index - 1}" in prim.attributes,
+                f"{prim.label} has no COLOR_{plan.set_index - 1}: glTF numbers colour sets from 0 without gaps, so "
+                f"use COLOR_{_next_set(prim)} (--preset or --offset-channel/--width-channel color:N.c)")
+    else:
+        accessor = prim.doc.json["accessors"][prim.attributes[channel]]
+        require(accessor.get("componentType") == FLOAT or bool(accessor.get("normalized")),
+                f"{prim.label}: {channel} is neither float nor normalized")
+    if options.overwrite:
+        return
+    for mask, component in plan.components.items():
+        held = _occupied(prim, channel, component)
+        if held is not None:
+            raise ToonprepError(f"{prim.label}: {channel}.{'rgba'[component]} ({mask} mask) already holds {held}; "
+                                f"pass --overwrite to replace it (the set is kept in the file and comes back with "
+                                f"remove), or choose another channel")
+
+
+def _next_set(prim: Primitive) -> int:
+    k = 0
+    while f"COLOR_{k}" in prim.attributes:
+        k += 1
+    return k
+
+
+def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Write the masks into the primitive (see the module docstring); returns its report row."""
+    record = _record(prim)
+    if record is not None and record["channel"] != plan.channel:
+        _unbake(prim)  # the bake moves to another set: the old one goes back as it was
+        record = None
+    created = "extras" not in prim.json or (record or {}).get("extras_created") is True
+    channel, n = plan.channel, prim.vertex_count
+    had = channel in prim.attributes
+    current = _rgba(prim.attribute(channel), n) if had else np.ones((n, 4))
+    baked_before = _rgba(prim.doc.read_accessor(record["accessor"]), n) if record is not None else None
+    owned = prim.toonprep_extras()
+    if had and record is None and _original(prim, channel) is None:
+        owned[_ORIGINAL + channel] = {"accessor": prim.attributes[channel], "channel": channel,
+                                      "position": list(prim.attributes).index(channel)}
+    values, pure, kept = current.copy(), current.copy(), 0
+    for mask, component in plan.components.items():
+        new = masks[mask]
+        pure[:, component] = new
+        if baked_before is not None and not options.overwrite and "rgba"[component] in record["components"]:
+            painted = current[:, component] != baked_before[:, component]
+            kept += int(painted.sum())
+            values[:, component] = np.where(painted, current[:, component], new)
+        else:
+            values[:, component] = new
+    encoding = _encoding(prim, channel, options)
+    stored = _write(prim, channel, values, encoding)
+    baked = stored if np.array_equal(_decode(values, encoding), _decode(pure, encoding)) else \
+        prim.doc.add_accessor(_encode(pure, encoding), **_accessor_encoding(encoding))
+    owned[RECORD] = {"channel": channel,
+                     "components": "".join(c for c in "rgba" if "rgba".index(c) in plan.components.values()),
+                     "accessor": baked}
+    if created:
+        owned[RECORD]["extras_created"] = True
+    row = {"mesh": prim.mesh_index, "primitive": prim.index, "label": prim.label, "vertices": n,
+           "channel": channel, "kept_painted": kept}
+    for mask, component in plan.components.items():
+        column = masks[mask]
+        row[mask] = {"component": "rgba"[component], "min": round(float(column.min()), 4),
+                     "mean": round(float(column.mean()), 4), "max": round(float(column.max()), 4)}
+    return row
+
+
+def _rgba(values: np.ndarray, n: int) -> np.ndarray:
+    values = np.asarray(values, np.float64).reshape(n, -1)
+    return values if values.shape[1] == 4 else np.column_stack([values, np.ones(n)])
+
+
+def _encoding(prim: Primitive, channel: str, options: Options) -> str:
+    if channel in prim.attributes:
+        ctype = prim.doc.json["accessors"][prim.attributes[channel]].get("componentType")
+        return {UNSIGNED_BYTE: "unorm8", UNSIGNED_SHORT: "unorm16"}.get(ctype, "float")
+    return options.encoding
+
+
+def _encode(values: np.ndarray, encoding: str) -> np.ndarray:
+    if encoding == "float":
+        return values.astype(np.float32)
+    return quantize_unorm(values, 8 if encoding == "unorm8" else 16)
+
+
+def _decode(values: np.ndarray, encoding: str) -> np.ndarray:
+    code = _encode(values, encoding)
+    return code / float(np.iinfo(code.dtype).max) if code.dtype.kind == "u" else code.astype(np.float64)
+
+
+def _accessor_encoding(encoding: str) -> dict[str, Any]:
+    if encoding == "float":
+        return {}
+    return {"component_type": UNSIGNED_BYTE if encoding == "unorm8" else UNSIGNED_SHORT, "normalized": True}
+
+
+def _write(prim: Primitive, channel: str, values: np.ndarray, encoding: str) -> int:
+    return prim.set_attribute(channel, _encode(values, encoding), **_accessor_encoding(encoding))
+
+
+# ------------------------------------------------------------------------------------------------ undoing
+def remove(doc: Document) -> dict[str, Any]:
+    """Undo every bake-masks in ``doc``: a set it created is removed (a neutral white set stays where a higher
+    COLOR set follows), a set it wrote into gets its accessor from before the bake back (the same JSON and bytes),
+    and the record goes. Where a component was painted since the bake, the set keeps the painted vertices and gets
+    the pre-bake values elsewhere. Returns ``{"primitives": n, "kept_painted": vertices}``."""
+    count = kept = 0
+    for prim in doc.primitives(triangles_only=False):
+        if _record(prim) is not None:
+            count += 1
+            kept += _unbake(prim)
+    extras = doc.json.get("asset", {}).get("extras")
+    record = extras.get("toonprep") if isinstance(extras, dict) else None
+    steps = record.get("steps") if isinstance(record, dict) else None
+    if isinstance(steps, list):
+        steps[:] = [s for s in steps if not (isinstance(s, dict) and s.get("name") == NAME)]
+        if not steps and set(record) <= {"version", "steps"}:
+            del extras["toonprep"]
+            if not extras:
+                del doc.json["asset"]["extras"]
+    return {"primitives": count, "kept_painted": kept}
+
+
+def _unbake(prim: Primitive) -> int:
+    """Undo the bake on ``prim`` (see :func:`remove`); returns the painted vertices kept."""
+    record = _record(prim)
+    channel, n = record["channel"], prim.vertex_count
+    original = _original(prim, channel)
+    owned = prim.toonprep_extras()
+    kept = 0
+    if channel in prim.attributes:
+        current = _rgba(prim.attribute(channel), n)
+        baked = _rgba(prim.doc.read_accessor(record["accessor"]), n)
+        before = _rgba(prim.doc.read_accessor(original["accessor"]), n) if original else np.ones((n, 4))
+        painted = np.zeros(n, bool)
+        values = current.copy()
+        for c in ("rgba".index(k) for k in record["components"]):
+            changed = current[:, c] != baked[:, c]
+            painted |= changed
+            values[:, c] = np.where(changed, current[:, c], before[:, c])
+        kept = int(painted.sum())
+        if kept:
+            _write(prim, channel, values, _encoding(prim, channel, Options()))
+        elif original is not None:
+            _insert(prim.attributes, original["position"], channel, original["accessor"])
+        else:
+            prim.remove_attribute(channel)
+            if f"COLOR_{_set_number(channel) + 1}" in prim.attributes:
+                _neutral_set(prim, channel)  # sets stay contiguous
+    for key in (RECORD, _ORIGINAL + channel):
+        owned.pop(key, None)
+    if not owned:
+        del prim.json["extras"]["toonprep"]
+        if not prim.json["extras"] and record.get("extras_created") is True:
+            del prim.json["extras"]
+    return kept
+
+
+def _set_number(channel: str) -> int:
+    """The set number of ``COLOR_N``."""
+    return int(channel.rsplit("_", 1)[1])
