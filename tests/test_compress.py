@@ -79,9 +79,13 @@ def assert_within_bounds(plain, packed, settings: Compression, draco: bool = Fal
         assert sorted(pa.attributes) == sorted(pb.attributes), pa.label
         # Draco gives a primitive that uses part of a shared vertex buffer only its own vertices: compare corners
         ia, ib = _corners(pa), _corners(pb)
-        if not np.array_equal(ia, ib):  # Draco gives a primitive only the vertices it uses, or reorders it
-            assert draco and len(ia) == len(ib), pa.label
-            if pa.target_count == 0 and "adjacency" not in pa.json.get("extras", {}).get("toonprep", {}):
+        adjacency = "adjacency" in pa.json.get("extras", {}).get("toonprep", {})
+        if not np.array_equal(ia, ib) and not draco:  # meshopt's triangle codec may turn a triangle, never more
+            assert not adjacency and pa.vertex_count == pb.vertex_count and len(ia) == len(ib), pa.label
+            ia = _turned_to(ia.reshape(-1, 3), ib.reshape(-1, 3), pa.label).reshape(-1)
+        elif not np.array_equal(ia, ib):  # Draco gives a primitive only the vertices it uses, or reorders it
+            assert len(ia) == len(ib), pa.label
+            if pa.target_count == 0 and not adjacency:
                 ia, ib = _matched_corners(pa, pb, settings)  # else the order is kept: corners correspond
         extras_a = pa.json.get("extras", {}).get("toonprep", {})
         extras_b = pb.json.get("extras", {}).get("toonprep", {})
@@ -99,6 +103,15 @@ def assert_within_bounds(plain, packed, settings: Compression, draco: bool = Fal
             for name in pa.json["targets"][t]:
                 a, b = pa.target_attribute(t, name), pb.target_attribute(t, name)
                 _assert_close("target", a[ia], b[ib], settings, draco, pa)
+
+
+def _turned_to(plain, packed, label):
+    """``plain`` triangles each started at the corner ``packed`` starts at; fails unless every one is only turned."""
+    for turn in range(3):
+        rolled = np.roll(plain, -turn, axis=1)
+        plain = np.where((rolled == packed).all(axis=1, keepdims=True), rolled, plain)
+    np.testing.assert_array_equal(plain, packed, err_msg=f"{label}: triangles changed, not only turned")
+    return plain
 
 
 def _matched_corners(pa, pb, settings):
@@ -405,7 +418,8 @@ def test_replaced_channel_kept_in_extras_comes_back_from_a_compressed_file(model
     again.save(out)  # uncompressed: the colours come back exactly
     original = load(source).primitives()[0]
     restored = load(out).primitives()[0]
-    corners_a, corners_b = _corners(original), _corners(restored)
+    corners_b = _corners(restored)  # meshopt may have turned triangles: the same corners, from another start
+    corners_a = _turned_to(original.triangles, restored.triangles, original.label).reshape(-1)
     np.testing.assert_array_equal(original.attribute("COLOR_0")[corners_a], restored.attribute("COLOR_0")[corners_b])
     assert "_OUTLINE_NORMAL" in restored.attributes
 

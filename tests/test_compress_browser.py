@@ -9,7 +9,7 @@ import json
 import browser
 import numpy as np
 import pytest
-from test_compress import _assert_close, _bake
+from test_compress import _assert_close, _bake, _turned_to
 
 from toonprep.gltf import load
 from toonprep.gltf.encode_compressed import Compression
@@ -99,7 +99,7 @@ def test_three_gltfloader_decodes_every_channel(models_dir, tmp_path, case, meth
                 continue
             _assert_close(name, expected, values, settings, method == "draco", prim)
         index = np.arange(prim.vertex_count) if three["index"] is None else np.asarray(three["index"])
-        np.testing.assert_array_equal(index.reshape(-1, 3), prim.triangles)
+        _turned_to(prim.triangles, index.reshape(-1, 3), prim.label)  # the same triangles, perhaps turned
         for t in range(prim.target_count):
             for name, three_name in (("POSITION", "position"), ("NORMAL", "normal")):
                 delta = prim.target_attribute(t, name)

@@ -18,7 +18,9 @@ meshopt (:data:`MESHOPT`), per accessor, by what it holds:
   Equal vectors stay bit-identical, so positions welded in the input (an outline hull) stay welded.
 * float COLOR_n in [0, 1]: unsigned short normalized (within 1/131070).
 * integers (JOINTS, unorm8 colours, quantized input) and WEIGHTS_n: exact.
-* indices (and toonprep's adjacency buffers): exact; the triangle codec where it gives back the same order.
+* indices: the same triangles in the same order and winding; a triangle may start at another corner (the triangle
+  codec's choice) except in primitives with an adjacency buffer, whose corners it follows (kept exactly, as are
+  adjacency buffers themselves).
 
 Draco (:data:`DRACO`), per triangle-list primitive: POSITION quantized to ``position_bits`` over its bounding cube
 (within ``extent / 2^bits``), NORMAL at ``normal_bits`` (Draco's octahedral quantization, checked against
@@ -289,11 +291,15 @@ def _encode_meshopt(layout: _Layout, settings: Compression) -> None:
     except ImportError:
         raise ToonprepError("--compress meshopt needs the meshopt package (pip install meshopt)") from None
     gltf = layout.gltf
+    corner_bound = {  # index buffers whose corner order an adjacency buffer follows: kept exactly
+        prim.get("indices") for mesh in gltf["meshes"] for prim in mesh["primitives"] if "adjacency" in
+        _extras_entries(prim)}
     for index, role in sorted(_mesh_roles(gltf).items()):
         accessor = gltf["accessors"][index]
         values = layout.raw(index)
         if role in ("triangles", "indices"):
-            data, size, mode, stored = _meshopt_indices(meshopt, values, role == "triangles")
+            data, size, mode, stored = _meshopt_indices(meshopt, values, role == "triangles",
+                                                        index not in corner_bound)
             component = 5123 if size == 2 else 5125
             filter_name, normalized, stride = "NONE", False, None
         else:
@@ -333,18 +339,29 @@ def _encode_meshopt(layout: _Layout, settings: Compression) -> None:
         layout.used.add(MESHOPT)
 
 
-def _meshopt_indices(meshopt: Any, values: np.ndarray, triangles: bool) -> tuple[bytes, int, str, np.ndarray]:
-    """(encoded bytes, index size, mode, indices as stored) — exact; the triangle codec only where it keeps order."""
+def _meshopt_indices(meshopt: Any, values: np.ndarray, triangles: bool, may_turn: bool
+                     ) -> tuple[bytes, int, str, np.ndarray]:
+    """(encoded bytes, index size, mode, indices as stored). The triangle codec keeps the triangles and their order
+    but may start a triangle at another corner (same winding): used where that gives the same indices back, or where
+    ``may_turn`` (no adjacency buffer follows the corners) and every triangle is only turned; else the sequence
+    codec, exact."""
     size = 2 if values.dtype.itemsize <= 2 else 4
     stored = values.astype(np.uint16 if size == 2 else np.uint32)
     if triangles and len(stored) % 3 == 0:
         data = meshopt.encode_gltf_buffer(stored, "TRIANGLES")
-        if np.array_equal(meshopt.decode_gltf_buffer(data, len(stored), size, "TRIANGLES"), stored):
-            return data, size, "TRIANGLES", stored
+        decoded = meshopt.decode_gltf_buffer(data, len(stored), size, "TRIANGLES")
+        if np.array_equal(decoded, stored) or (may_turn and _turned(stored.reshape(-1, 3), decoded.reshape(-1, 3))):
+            return data, size, "TRIANGLES", decoded
     data = meshopt.encode_gltf_buffer(stored, "INDICES")
     if not np.array_equal(meshopt.decode_gltf_buffer(data, len(stored), size, "INDICES"), stored):
         raise ToonprepError("meshopt did not give back the indices it encoded")
     return data, size, "INDICES", stored
+
+
+def _turned(triangles: np.ndarray, other: np.ndarray) -> bool:
+    """Whether every row of ``other`` is the same row of ``triangles`` started at one of its corners."""
+    return bool(np.all((other == triangles).all(axis=1) | (other == np.roll(triangles, 1, axis=1)).all(axis=1)
+                       | (other == np.roll(triangles, 2, axis=1)).all(axis=1)))
 
 
 def _meshopt_attribute(
