@@ -204,8 +204,8 @@ def duff_frame(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 @settings(max_examples=300, deadline=None)
 @given(arrays(np.float64, (3,), elements=st.floats(-1e3, 1e3)))
 def test_basis_tangents_give_duffs_right_handed_orthonormal_frame(v):
-    length = np.linalg.norm(v)
-    n = v / length if length > 0 else np.array([0.0, 0.0, 1.0])
+    largest = np.abs(v).max()
+    n = v / largest / np.linalg.norm(v / largest) if largest > 0 else np.array([0.0, 0.0, 1.0])  # no underflow
     tangent = basis_tangents(v[None, :])[0].astype(np.float64)
     t_ref, b_ref = duff_frame(n)
     np.testing.assert_allclose(tangent[:3], t_ref, atol=1e-6)

@@ -8,9 +8,9 @@ bitangent is ``B = cross(N, T) * w``. Tangent-space coordinates are ``x`` along 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from toonprep.errors import require
+from toonprep.geometry.lazy_jit import njit
 from toonprep.geometry.weld import _as_points, _as_triangles, exact_row_groups
 
 
@@ -73,10 +73,11 @@ def basis_tangents(normals: np.ndarray) -> np.ndarray:
     nrm = _vectors(array, array.shape[0], 3, "normals")
     if np.shares_memory(nrm, array):
         nrm = nrm.copy()  # normalised in place below
-    length = np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
-    zero = ~(length > 0)
-    nrm /= np.where(zero, 1.0, length)[:, None]
+    scale = np.abs(nrm).max(axis=1)  # scaled to a largest component of 1 first: no underflow for tiny normals
+    zero = ~(scale > 0)
+    nrm /= np.where(zero, 1.0, scale)[:, None]
     nrm[zero] = (0.0, 0.0, 1.0)
+    nrm /= np.sqrt(np.einsum("ij,ij->i", nrm, nrm))[:, None]
     x, y, z = nrm[:, 0], nrm[:, 1], nrm[:, 2]
     s = np.copysign(1.0, z)
     a = -1.0 / (s + z)
