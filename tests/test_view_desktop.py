@@ -295,6 +295,25 @@ def changed_fraction(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > 30).mean())
 
 
+def test_preview_compare_label_names_each_panel_as_the_window_does(tmp_path, renderer):
+    from PIL import Image
+
+    first = shapes_document(tmp_path / "a.glb")
+    second = shapes_document(tmp_path / "bb.glb", colour=(0.2, 0.5, 0.9, 1.0))
+    pictures = {}
+    for name, extra in (("plain", []), ("labelled", ["--label"])):
+        out = tmp_path / f"{name}.png"
+        assert main(["preview", str(first), "--compare", str(second), "--size", "200x150", "--samples", "0",
+                     "-o", str(out), "-q", *extra]) == 0
+        pictures[name] = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    differ = np.abs(pictures["plain"] - pictures["labelled"]).sum(axis=2) > 30
+    rows, columns = np.nonzero(differ)
+    assert rows.max() < 20  # only the label strips at the top changed ...
+    assert columns.min() < 200 and columns.max() >= 200  # ... of both panels
+    left, right = differ[:, :200], differ[:, 200:]
+    assert not np.array_equal(left, right)  # "a.glb" and "bb.glb": different text
+
+
 @pytest.mark.parametrize("display", [None, ":987"])
 def test_no_display_is_one_line_and_exit_2(tmp_path, display):
     model = shapes_document(tmp_path / "m.glb")

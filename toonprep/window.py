@@ -391,8 +391,9 @@ class ToonWindow:
 
     def panel_label(self, panel: Panel) -> str:
         """The label of a panel: file and outline source (as preview --compare labels its panels)."""
-        sources = sorted(set(panel.sources))
-        return f"{panel.label}   outline: {', '.join(sources) if sources else 'NORMAL'}"
+        from toonprep.preview.views import panel_label
+
+        return panel_label(panel.label, [{"outline_normal": source} for source in panel.sources])
 
     def hud_text(self) -> str:
         """The HUD: the settings, the equivalent preview command line, the keys."""

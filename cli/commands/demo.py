@@ -59,7 +59,8 @@ def _pictures(raw: Path, baked: Path, out: Path, write_atomic: Any) -> dict[str,
     from toonprep.preview.views import render_views
 
     options = RenderOptions(size=(360, 400), outline_width=6.0, bands=3, specular=True, rim=True)
-    pair = render_views([load(raw), load(baked)], options, azimuth=40.0, elevation=28.0)
+    pair = render_views([load(raw), load(baked)], options, azimuth=40.0, elevation=28.0,
+                        names=[raw.name, baked.name])  # each panel says its file and outline source
     turn = render_views([load(baked)], RenderOptions(size=(240, 270), outline_width=4.0, bands=3), frames=24)
     pictures = {"before_after": out / "before_after.png", "turntable": out / "turntable.gif"}
     write_atomic(pictures["before_after"], encode_png(pair["image"]))

@@ -100,6 +100,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     output = parser.add_argument_group("more pictures")
     output.add_argument("--compare", type=Path, metavar="OTHER",
                         help="render OTHER beside INPUT with the same camera (INPUT left, OTHER right)")
+    output.add_argument("--label", action="store_true",
+                        help="write each panel's file name and outline source in its corner (as toonprep view)")
     output.add_argument("--turntable", type=int, metavar="N", help="N frames around the model (needs --gif)")
     output.add_argument("--gif", type=Path, metavar="OUT.gif", help="write the turntable here")
     output.add_argument("--frame-ms", type=int, default=80, metavar="MS", help="turntable frame time (default 80)")
@@ -253,6 +255,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     views = render_views(
         documents, options, camera[0], camera[1], camera[2] if len(camera) == 3 else None, args.fov,
         args.turntable or 0, args.outline_source, args.ramp == "embedded", args.pose,
+        names=[p.name for p in (args.input, args.compare) if p is not None] if args.label else None,
     )
     for note in views["notes"]:
         ui.warn(note)

@@ -131,7 +131,7 @@ class PaintWindow(ToonWindow):
         pairs = [(item, part) for item, part in session_items(self.session, self.display, self.brush.channel)
                  if _drawable(item)]  # what the renderer's upload keeps, so the GPU items line up
         self._parts = [part for _, part in pairs]
-        panel.sources = []
+        panel.sources = ["NORMAL"] * len(pairs)  # paint draws the hull from the painted normals
         return [item for item, _ in pairs]
 
     def _upload(self, panel: Panel) -> None:

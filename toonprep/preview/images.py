@@ -85,6 +85,20 @@ def encode_gif(frames: Sequence[np.ndarray], frame_ms: int = 80, loop: bool = Tr
     return buffer.getvalue()
 
 
+def label_panel(image: np.ndarray, text: str) -> np.ndarray:
+    """``image`` (H, W, 3|4 uint8) with ``text`` written in its top-left corner, dark on a translucent white box
+    (PIL's built-in font): how ``preview --compare``, the demo and the view window name a panel."""
+    from PIL import Image, ImageDraw
+
+    picture = Image.fromarray(_rgba(image))
+    overlay = Image.new("RGBA", picture.size, (0, 0, 0, 0))
+    draw = ImageDraw.Draw(overlay)
+    left, top, right, bottom = draw.textbbox((6, 4), text)
+    draw.rectangle((left - 3, top - 2, right + 3, bottom + 2), fill=(255, 255, 255, 190))
+    draw.text((6, 4), text, fill=(26, 26, 30, 255))
+    return np.asarray(Image.alpha_composite(picture, overlay))
+
+
 def side_by_side(images: Sequence[np.ndarray], gap: int = 8,
                  fill: tuple[int, int, int, int] = (0, 0, 0, 0)) -> np.ndarray:
     """Images left to right with ``gap`` pixels between, top-aligned; uncovered pixels get ``fill`` (RGBA 0-255).

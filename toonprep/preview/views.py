@@ -11,7 +11,7 @@ import numpy as np
 
 from ..gltf import Document
 from .camera import orbit_camera, union_sphere
-from .images import side_by_side
+from .images import label_panel, side_by_side
 from .renderer import RenderOptions, get_renderer
 from .scene import draw_items, parse_outline_source, parse_pose
 
@@ -27,12 +27,17 @@ def render_views(
     outline_source: str = "auto",
     embedded_ramps: bool = False,
     pose: str | None = None,
+    names: list[str] | None = None,
 ) -> dict[str, Any]:
     """Render ``documents`` side by side with one camera framing them all.
 
     Returns ``{"image": (H, W', 4) uint8, "frames": [images] (``frames`` turntable steps of 360/frames degrees
     from ``azimuth``, empty for 0), "rows": [per-document primitive rows], "notes": [...], "camera": {...},
     "renderer": name}``. Also what ``toonprep demo`` uses for its before/after pictures.
+
+    ``names`` (one per document) labels each panel of ``image`` with its name and the outline source its primitives
+    use (``NAME   outline: _OUTLINE_NORMAL (vector, object space)``), as the view window does; turntable frames
+    stay unlabelled.
     """
     source = parse_outline_source(outline_source)
     sampled_pose = parse_pose(pose) if pose else None
@@ -53,8 +58,13 @@ def render_views(
             return side_by_side([renderer.render(scene, camera, options) for scene in scenes], gap=0)
 
         camera = orbit_camera(center, radius, azimuth, elevation, distance, aspect, fov)
+        image = picture(azimuth)
+        if names is not None:
+            width = image.shape[1] // len(scenes)
+            image = side_by_side([label_panel(image[:, k * width : (k + 1) * width], panel_label(name, row))
+                                  for k, (name, row) in enumerate(zip(names, rows, strict=True))], gap=0)
         result = {
-            "image": picture(azimuth),
+            "image": image,
             "frames": [picture(azimuth + 360.0 * k / frames) for k in range(frames)],
             "rows": rows,
             "notes": notes,
@@ -66,6 +76,12 @@ def render_views(
         for scene in scenes:
             scene.release()
     return result
+
+
+def panel_label(name: str, rows: list[dict[str, Any]]) -> str:
+    """A panel's label: the file name and the outline source of its drawn primitives (:func:`render_views` rows)."""
+    sources = sorted({row["outline_normal"] for row in rows})
+    return f"{name}   outline: {', '.join(sources) if sources else 'none'}"
 
 
 def ramp_sphere(texels: np.ndarray, spec: Any, size: int) -> np.ndarray:
