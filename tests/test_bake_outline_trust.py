@@ -442,3 +442,15 @@ def test_a_colour_set_added_after_the_bake_keeps_the_sets_contiguous_when_the_ba
     again = load(out)
     remove(again)
     assert list(again.primitives()[0].attributes)[-2:] == ["COLOR_1", "COLOR_0"]
+
+
+def test_tangents_are_built_from_the_uvs_a_bake_replaced_not_from_its_own_codes(tmp_path):
+    source = model("Duck.glb")  # TEXCOORD_0 used by the texture, no TANGENT
+    reference = load(source)
+    apply(reference, Options(preset="liltoon"))
+    doc = load(source)
+    apply(doc, Options(target="uv:0", space="object", overwrite=True))  # octahedral codes over TEXCOORD_0
+    apply(doc, Options(preset="liltoon"))  # TEXCOORD_0 comes back; its UVs (not the codes) give the frame
+    ours, expected = doc.primitives()[0], reference.primitives()[0]
+    for name in ("TANGENT", "COLOR_0"):
+        np.testing.assert_array_equal(ours.attribute(name), expected.attribute(name))

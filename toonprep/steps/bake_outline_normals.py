@@ -525,7 +525,7 @@ def _tangent_frame(job: _Job) -> None:
     texture = _normal_texture(prim)
     uv = f"TEXCOORD_{(texture or {}).get('texCoord', 0)}"
     if view.get(uv, _NEUTRAL) >= 0 and uv != job.plan.channel:
-        job.tangents = _generate_tangents(prim, job.normals, uv)
+        job.tangents = _generate_tangents(prim, job.normals, prim.doc.read_accessor(view[uv]))  # not a bake's
         job.tangent_frame = uv
         return
     job.tangents = basis_tangents(job.normals).astype(np.float64)
@@ -819,8 +819,8 @@ def _write_normal_deltas(job: _Job) -> int:
     return written
 
 
-def _generate_tangents(prim: Primitive, normals: np.ndarray, uv_name: str) -> np.ndarray:
-    uv = prim.attribute(uv_name).astype(np.float64)
+def _generate_tangents(prim: Primitive, normals: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    uv = uv.reshape(prim.vertex_count, -1)[:, :2].astype(np.float64)
     flipped = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)  # glTF v points down; the normal map's +Y is up
     return generate_tangents(prim.positions, normals, flipped, prim.triangles).astype(np.float64)
 
