@@ -28,7 +28,9 @@ independent reader of :mod:`hunt_oracle`:
    was when the bake moves to another target or is removed;
 6. a save writes what the document holds, a .glb output holds every byte (no external file), and no save changes
    a file an earlier output in the folder still needs;
-7. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
+7. the same step with the same options twice in a row changes nothing the second time (bytes, or content when
+   one ran through the command line and one through the API);
+8. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
    actions on a fresh load gives the same bytes.
 
 Problems are collected as lines in ``Session.problems`` (``step N (action): what``), not raised, so one run reports
@@ -141,8 +143,19 @@ def apply_action(doc: Document, action: dict[str, Any], outputs: Path) -> Docume
     return doc
 
 
+CLI_OPTIONS = {
+    "edit-normals": {"operation", "axis", "iterations", "target", "mesh", "mix", "factor", "keep_sharp", "id", "mask",
+                     "falloff"},
+    "bake-outline-normals": {"preset", "target", "name", "space", "encoding", "width", "scope", "overwrite",
+                             "next_free", "fill_sets", "weighting", "weld_tolerance", "morph_targets"},
+}
+
+
 def cli_arguments(name: str, options: dict[str, Any]) -> list[str]:
-    """The command line (after the input) that asks for ``options`` of bake-outline-normals or edit-normals."""
+    """The command line (after the input) that asks for ``options`` of bake-outline-normals or edit-normals
+    (:data:`CLI_OPTIONS`; any other option is an error of the hunt, so both paths always mean the same)."""
+    unknown = set(options) - CLI_OPTIONS[name]
+    assert not unknown, f"no command-line spelling for {name} options {sorted(unknown)} in the hunt"
     def vector(values: list[float]) -> str:
         return ",".join(repr(float(v)) for v in values)
 
@@ -159,14 +172,20 @@ def cli_arguments(name: str, options: dict[str, Any]) -> list[str]:
         for mesh in options.get("mesh", []):
             argv += ["--mesh", mesh]
         argv += ["--mix", options.get("mix", "blend"), "--factor", repr(float(options.get("factor", 1.0)))]
+        if options.get("mask"):
+            argv += ["--mask", options["mask"]]
+        if options.get("falloff"):
+            argv += ["--falloff", repr(float(options["falloff"]))]
         if options.get("keep_sharp"):
             argv.append("--keep-sharp")
         if options.get("id"):
             argv += ["--as", options["id"]]
         return argv
-    for key in ("preset", "target", "name", "space", "encoding", "width", "scope"):
+    for key in ("preset", "target", "name", "space", "encoding", "width", "scope", "weighting", "weld_tolerance"):
         if options.get(key) is not None:
-            argv += [f"--{key}", str(options[key])]
+            argv += ["--" + key.replace("_", "-"), str(options[key])]
+    if options.get("morph_targets") is False:
+        argv.append("--no-morph-targets")
     for flag in ("overwrite", "next_free", "fill_sets"):
         if options.get(flag):
             argv.append("--" + flag.replace("_", "-"))
@@ -275,6 +294,7 @@ class Session:
             self.problems.append(f"{where}: vs the step before: {line}")
         if action["step"] in NORMAL_STEPS:
             self._check_rerun(where, action, old, new, runs_before, stale_before)
+        self._check_twice(where, action, before, after, old, new)
         for channel, snapshot in self.due_back:
             self._check_restored(where, channel, oracle.read_asset(snapshot), new)
         self.due_back = []
@@ -426,6 +446,23 @@ class Session:
                     self.problems.append(f"{where}: re-running {key} with the same options changed NORMAL of mesh "
                                          f"{m} primitive {p} (steps in between: {between})")
                     return
+
+    def _check_twice(self, where: str, action: dict[str, Any], before: Path, after: Path, old: oracle.Asset,
+                     new: oracle.Asset) -> None:
+        """The same step with the same options twice in a row: the second run changes nothing (byte for byte
+        when both ran the same way; in content when one ran through the command line)."""
+        if len(self.actions) < 2 or action["step"] in ("paint", "save") or self.outcomes[-2] != "ok":
+            return
+        last = self.actions[-2]
+        if last["step"] != action["step"] or last.get("options") != action.get("options"):
+            return
+        if last.get("via") == action.get("via"):
+            if before.read_bytes() != after.read_bytes():
+                lines = oracle.compare(old, new) or ["(only the bytes: JSON order, layout or the record)"]
+                self.problems.append(f"{where}: running it twice in a row changed the file: {lines[0]}")
+        else:
+            for line in oracle.compare(old, new)[:3]:
+                self.problems.append(f"{where}: the command line and the API gave different results: {line}")
 
     def _check_restored(self, where: str, channel: str, then: oracle.Asset, now: oracle.Asset) -> None:
         """A channel a bake replaced (with overwrite, or one toonprep could reuse) is back as it was before."""
