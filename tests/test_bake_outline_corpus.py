@@ -68,19 +68,12 @@ def octahedral(e: np.ndarray) -> np.ndarray:
 
 
 def restored_difference(restored: bytes, plain: bytes) -> str | None:
-    """How GLB ``restored`` differs from ``plain`` (None: the same bytes), less two things the document layer (not
-    this step) decides: a buffer's declared byteLength comes back rounded up to the 4-byte padding the BIN chunk
-    already holds (lifting a previous run's views), and an empty ``asset.extras`` in the input is not remembered."""
+    """How GLB ``restored`` differs from ``plain`` (None: the same bytes, or the same BIN chunk and equal JSON)."""
     if restored == plain:
         return None
     ours, theirs = (json.loads(glb[20:20 + struct.unpack("<I", glb[12:16])[0]]) for glb in (restored, plain))
     if chunk_bin(restored) != chunk_bin(plain):
         return "BIN chunk differs"
-    for a, b in zip(ours.get("buffers", []), theirs.get("buffers", []), strict=True):
-        if a.get("byteLength") == -(-b.get("byteLength", 0) // 4) * 4:
-            a["byteLength"] = b["byteLength"]
-    if theirs.get("asset", {}).get("extras") == {} and "extras" not in ours.get("asset", {}):
-        ours["asset"]["extras"] = {}
     if ours != theirs:
         return "JSON differs: " + ", ".join(k for k in sorted(set(ours) | set(theirs)) if ours.get(k) != theirs.get(k))
     return None

@@ -352,3 +352,25 @@ def test_in_place_never_writes_over_a_file_it_keeps(models_dir, tmp_path, monkey
         "10_custom_normals.toonprep_2.bin",
     }
     assert all(np.all(p.attribute("_MARK") == 3.0) for p in load(folder / "10_custom_normals.gltf").primitives())
+
+
+@pytest.mark.parametrize("path", corpus_params())
+def test_lifting_toonprep_data_gives_back_the_input_json(tmp_path, path):
+    """A toonprep output loaded again, its own data dropped, is the input's JSON exactly: a buffer's declared
+    byteLength that is not a multiple of 4 (Duck.glb: 118342, padded to 118344 before toonprep's views) and an input's
+    own empty ``asset.extras`` (box_sparse.glb) included."""
+    original = load(path)
+    doc = _with_marker(load(path), 2.0)
+    doc.record_step("marker", {})
+    out = tmp_path / "out.glb"
+    doc.save(out)
+    again = load(out)
+    for prim in again.primitives(triangles_only=False):
+        prim.json["attributes"].pop("_MARK", None)
+    again.unrecord_step("marker")
+    again.collect_garbage()
+    reference = load(path)
+    reference.save(tmp_path / "reference.glb")
+    again.save(tmp_path / "lifted.glb")
+    assert (tmp_path / "lifted.glb").read_bytes() == (tmp_path / "reference.glb").read_bytes()
+    assert again.json.get("asset") == original.json.get("asset")

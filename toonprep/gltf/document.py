@@ -31,6 +31,9 @@ if TYPE_CHECKING:
     from .primitives import Primitive
 
 OWNED = "toonprep"
+#: Key in the first owned view's ``extras.toonprep``: the byteLength its buffer declared before toonprep appended to
+#: it (only where that differs from the view's offset, e.g. 118342 padded to 118344), so lifting restores it exactly.
+HOST_LENGTH = "hostByteLength"
 #: Extensions whose presence in ``extensionsRequired`` toonprep can honour (decode or pass through untouched).
 SUPPORTED_REQUIRED = {
     "KHR_draco_mesh_compression",
@@ -209,6 +212,10 @@ class Document:
                 self.buffers[b] = self.buffers[b][:start]
                 buffer = self.json["buffers"][b]
                 buffer["byteLength"] = min(buffer["byteLength"], start)  # what is left once the views are lifted
+                for view in mine:  # the length the buffer declared before toonprep padded and appended to it
+                    length = view.get("extras", {}).get(OWNED, {}).get(HOST_LENGTH)
+                    if isinstance(length, int) and 0 <= length <= buffer["byteLength"]:
+                        buffer["byteLength"] = length
         toonprep_buffers = [  # toonprep's own buffer, or one left empty: nothing else lives there
             b
             for b, buffer in enumerate(self.json.get("buffers", []))
@@ -217,6 +224,9 @@ class Document:
         ]
         for i in owned:  # owned views are placed anew when saving; until then they name no real buffer
             views[i]["buffer"] = 0
+            extras = views[i].get("extras")
+            if isinstance(extras, dict) and list(extras) == [OWNED] and list(extras[OWNED]) == [HOST_LENGTH]:
+                del views[i]["extras"]  # read above; placing the views writes it again where it applies
         for b in reversed(toonprep_buffers):
             self._remove_buffer(b)
 
@@ -373,14 +383,32 @@ class Document:
     def record_step(self, name: str, options: dict[str, Any]) -> None:
         """Record in ``asset.extras.toonprep`` that step ``name`` ran with ``options``; a rerun replaces it."""
         asset = self.json.setdefault("asset", {"version": "2.0"})
+        created = "extras" not in asset
         extras = asset.setdefault("extras", {})
         if not isinstance(extras, dict):
             raise ToonprepError("asset.extras is not an object: cannot record toonprep's steps")
         record = extras.setdefault("toonprep", {})
         record["version"] = __version__
+        if created:
+            record["extras_created"] = True  # so that removing the record removes the asset.extras it made
         steps = [s for s in record.get("steps", []) if s.get("name") != name]
         steps.append({"name": name, "options": options})
         record["steps"] = steps
+
+    def unrecord_step(self, name: str) -> None:
+        """Take step ``name`` out of ``asset.extras.toonprep``. A record left with no step goes, and so does
+        ``asset.extras`` when toonprep created it (an input's own ``"extras": {}`` stays)."""
+        asset = self.json.get("asset", {})
+        extras = asset.get("extras")
+        record = extras.get("toonprep") if isinstance(extras, dict) else None
+        steps = record.get("steps") if isinstance(record, dict) else None
+        if not isinstance(steps, list):
+            return
+        steps[:] = [s for s in steps if not (isinstance(s, dict) and s.get("name") == name)]
+        if not steps and set(record) <= {"version", "steps", "extras_created"}:
+            del extras["toonprep"]
+            if not extras and record.get("extras_created") is True:
+                del asset["extras"]
 
     def recorded_steps(self) -> list[dict[str, Any]]:
         """The steps recorded in ``asset.extras.toonprep`` (empty when none)."""
@@ -557,7 +585,11 @@ class Document:
             buffers.append(b"")
         gltf["buffers"] = buffer_json
         views = gltf["bufferViews"]
+        declared = buffer_json[host]["byteLength"]
         buffers[host], buffer_json[host]["byteLength"] = self._append_owned(buffers[host], host, views, shift)
+        first = views[min(self._owned) + shift]
+        if declared != first.get("byteOffset", 0):  # e.g. 118342 before padding: say so, so a lift restores it
+            first["extras"] = {OWNED: {HOST_LENGTH: declared}}
         return gltf, buffers, host
 
     def _append_owned(self, data: bytes, host: int, views: list[dict[str, Any]], shift: int) -> tuple[bytes, int]:

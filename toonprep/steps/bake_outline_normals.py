@@ -274,7 +274,7 @@ def remove(doc: Document) -> dict[str, Any]:
     """Undo every bake in ``doc``: remove the channels bake-outline-normals wrote (the outline channel and its
     morph deltas, a generated NORMAL or TANGENT, added COLOR/TEXCOORD sets), put back the channels it replaced
     (the same accessors, so the same JSON and bytes as in its input, at their place among the attributes), and
-    drop its record (and ``primitive.extras`` where the bake created it; ``asset.extras`` when it is left empty).
+    drop its record (and ``primitive.extras`` where the bake created it; see :meth:`Document.unrecord_step`).
     A NORMAL bake generated that a later edit replaced is the edit's and stays; a COLOR/TEXCOORD set bake added
     below one another step added since becomes a neutral set (white, zero) so the sets stay contiguous.
     Returns ``{"primitives": n, "restored": [channel, ...]}`` (n = primitives that had a bake)."""
@@ -283,15 +283,7 @@ def remove(doc: Document) -> dict[str, Any]:
         if _record(prim) is not None or _kept(prim):
             count += 1
             restored += _unbake(prim)[0]
-    extras = doc.json.get("asset", {}).get("extras")
-    record = extras.get("toonprep") if isinstance(extras, dict) else None
-    steps = record.get("steps") if isinstance(record, dict) else None
-    if isinstance(steps, list):
-        steps[:] = [s for s in steps if not (isinstance(s, dict) and s.get("name") == NAME)]
-        if not steps and set(record) <= {"version", "steps"}:
-            del extras["toonprep"]
-            if not extras:
-                del doc.json["asset"]["extras"]
+    doc.unrecord_step(NAME)
     return {"primitives": count, "restored": restored}
 
 
