@@ -8,7 +8,8 @@
 //   w  u_outline_width * mask * k
 //      u_outline_width: world units, or pixels when u_outline_screen_space (one pixel at the vertex's depth is
 //      2 * clip.w / (P[1][1] * viewport height) world units, so the outline keeps its width on screen)
-//      mask: outline_width_mask(), a vertex-colour alpha (0 removes the outline, e.g. on the inner mouth)
+//      mask: outline_width_mask(), a vertex-colour alpha (0 removes the outline, e.g. on the inner mouth),
+//      times the bake-masks width in_mask.y (1 when absent)
 //      k: distance scaling clamp(distance(camera, p) / d_ref, k_min, k_max) from u_distance_scaling =
 //      (d_ref, k_min, k_max), or 1 when d_ref <= 0 (lets world-width outlines keep some width far away)
 // Seams are safe only when every copy of a split vertex carries the same n: that is what the bake step writes.
@@ -34,6 +35,7 @@ in vec3 in_normal;
 in vec4 in_tangent;     // TANGENT (xyz, w = bitangent sign), for the tangent-space encodings
 in vec4 in_outline;     // the channel holding the outline normal, as decoded from its accessor
 in vec4 in_color;       // COLOR_0; its alpha is the width mask unless the outline lives in a COLOR channel
+in vec2 in_mask;        // bake-masks (shadow offset, outline width); (0.5, 1) when absent
 
 void main()
 {
@@ -43,7 +45,7 @@ void main()
     vec3 n_world = len > 0.0 ? normalize(u_normal_matrix * n_object) * len : vec3(0.0);
 
     vec4 world = u_model * vec4(in_position, 1.0);
-    float width = u_outline_width * outline_width_mask(u_outline_encoding, in_outline, in_color);
+    float width = u_outline_width * outline_width_mask(u_outline_encoding, in_outline, in_color) * in_mask.y;
     if (u_outline_screen_space) {
         float clip_w = (u_projection * u_view * world).w;
         width *= 2.0 * clip_w / (u_projection[1][1] * u_viewport_height);

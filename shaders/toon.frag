@@ -2,6 +2,7 @@
 // toonprep toon surface, fragment stage. All colours are linear; the render target does the sRGB encoding.
 //
 //   diffuse   I = max(N.L, 0), banded  D = max(ceil(I * B) / B, a)            (B = u_bands, a = u_ambient)
+//             N.L is shifted by the bake-masks shadow offset o first: N.L + (2o - 1) (o = 0.5: no shift)
 //             or with a ramp texture   D = k * ramp(u, v), u = 0.5 * N.L + 0.5 (half-Lambert) or max(N.L, 0)
 //             (k = u_ramp_scale: 2 for a TF2-style lightwarp; v = u_ramp_v, the row)
 //             (B <= 0 gives smooth Lambert max(I, a); with a = 0.12, bands k/B below a merge into the floor)
@@ -49,6 +50,7 @@ in vec3 v_world_position;
 in vec3 v_world_normal;
 in vec2 v_uv;
 in vec4 v_color;
+in float v_shadow_offset;   // bake-masks R (Guilty Gear): below 0.5 falls into shadow sooner
 
 layout(location = 0) out vec4 f_color;
 layout(location = 1) out vec4 f_view_normal;
@@ -67,14 +69,14 @@ void main()
         N = -N;                     // double-sided materials light their back faces with the flipped normal
     vec3 L = u_light_direction;
     vec3 V = normalize(u_camera_position - v_world_position);
-    float n_dot_l = dot(N, L);
+    float n_dot_l = dot(N, L) + 2.0 * v_shadow_offset - 1.0;
 
     vec3 diffuse;
     if (u_use_ramp) {
-        float u = u_ramp_half_lambert ? 0.5 * n_dot_l + 0.5 : max(n_dot_l, 0.0);
+        float u = clamp(u_ramp_half_lambert ? 0.5 * n_dot_l + 0.5 : n_dot_l, 0.0, 1.0);
         diffuse = u_ramp_scale * texture(u_ramp, vec2(u, u_ramp_v)).rgb;
     } else {
-        float I = max(n_dot_l, 0.0);
+        float I = clamp(n_dot_l, 0.0, 1.0);  // the shadow offset may push N.L past 1
         if (u_bands > 0)
             I = ceil(I * float(u_bands)) / float(u_bands);
         diffuse = vec3(max(I, u_ambient));

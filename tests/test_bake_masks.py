@@ -69,7 +69,8 @@ def test_masks_written_in_the_guilty_gear_channels(tmp_path):
     width = color(box)[:, 3]
     assert width.min() >= 0.2 - 1 / 255 and width.max() <= 1.0 and width.min() < 0.5  # box corners: thin
     assert ball.json["extras"]["toonprep"]["masks"] == {
-        "channel": "COLOR_0", "components": "ra", "accessor": ball.attributes["COLOR_0"], "extras_created": True}
+        "channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a", "accessor": ball.attributes["COLOR_0"],
+        "extras_created": True}
     steps = load(out).recorded_steps()
     assert steps[-1]["name"] == "bake-masks" and steps[-1]["options"]["rays"] == 128
     assert report["components"] == {"offset": "r", "width": "a"}
@@ -132,7 +133,8 @@ def test_data_in_the_set_needs_overwrite_and_comes_back(tmp_path, capsys):
     out = tmp_path / "out.glb"
     assert main(["bake-masks", str(source), "-o", str(out), "--shadow-offset", "ao"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("toonprep: error: ") and "COLOR_0.r" in err[0] and "--overwrite" in err[0]
+    assert len(err) == 1 and err[0].startswith("toonprep: error: ")
+    assert "COLOR_0.r" in err[0] and "--overwrite" in err[0]
     assert not out.exists()
     # into a free set instead: COLOR_1 of the ball (the box has no COLOR_0 yet, so its COLOR_1 would leave a gap)
     assert main(["bake-masks", str(source), "-o", str(out), "--shadow-offset", "ao",

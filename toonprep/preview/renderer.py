@@ -67,6 +67,7 @@ _ATTRIBUTE_DEFAULTS = {
     "in_color": (1.0, 1.0, 1.0, 1.0),
     "in_tangent": (1.0, 0.0, 0.0, 1.0),
     "in_outline": (0.0, 0.0, 0.0, 0.0),
+    "in_mask": (0.5, 1.0),
 }
 _SRGB8_ALPHA8 = 0x8C43  # GL internal format: sampling decodes sRGB to linear
 
@@ -111,6 +112,8 @@ class DrawItem:
     alpha_cutoff        glTF alphaMode MASK cut-off, or None for opaque (BLEND is drawn opaque)
     double_sided        draw back faces too, lit with the flipped normal
     ramp                the material's :class:`Ramp` (used unless ``RenderOptions.ramp`` overrides it), or None
+    masks       (n,2) bake-masks (shadow-threshold offset: N.L + 2o - 1 in toon.frag, outline width scale in
+                outline_hull.vert), or None for (0.5, 1)
     """
 
     positions: np.ndarray
@@ -130,6 +133,7 @@ class DrawItem:
     alpha_cutoff: float | None = None
     double_sided: bool = False
     ramp: Ramp | None = None
+    masks: np.ndarray | None = None
 
 
 @dataclass
@@ -445,6 +449,8 @@ class Renderer:
         if item.colors is not None:
             colors = _array("colors", index, item.colors, (3, 4), n, np.float32)
             streams["in_color"] = (self._buffer(scene, colors), f"{colors.shape[1]}f")
+        if item.masks is not None:
+            streams["in_mask"] = (self._buffer(scene, _array("masks", index, item.masks, (2,), n, np.float32)), "2f")
         if item.tangents is not None:
             streams["in_tangent"] = (self._buffer(scene, _array("tangents", index, item.tangents, (4,), n,
                                                                 np.float32)), "4f")

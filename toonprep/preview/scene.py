@@ -6,7 +6,10 @@
   applied to POSITION, NORMAL, TANGENT and to the outline channel's own deltas.
 - Materials: ``baseColorFactor``, ``baseColorTexture`` (its ``texCoord``; ``KHR_texture_transform`` is not
   applied), ``alphaMode`` MASK cut-off, ``doubleSided``; COLOR_0 multiplies the base colour unless it is the outline
-  channel. With ``embedded_ramps`` a material's ``extras.toonprep.ramp`` (written by embed-ramp) becomes its ramp.
+  channel or the masks set. With ``embedded_ramps`` a material's ``extras.toonprep.ramp`` (written by embed-ramp)
+  becomes its ramp.
+- bake-masks' shadow offset and outline width (``primitive.extras.toonprep.masks`` names the COLOR set and its
+  components): :func:`baked_masks`.
 - Geometry-shader adjacency from ``primitive.extras.toonprep.adjacency`` (written by build-adjacency).
 - The outline normal: :func:`outline_source`.
 """
@@ -209,7 +212,8 @@ def _primitive_item(doc, prim, outline, weights, embedded_ramps, images, notes) 
         uvs = prim.attribute(f"TEXCOORD_{int(texture_info.get('texCoord', 0))}")
         if uvs is None:
             texture = None
-    colors = prim.attribute("COLOR_0") if source.attribute != "COLOR_0" else None
+    masks, mask_set = baked_masks(prim)
+    colors = prim.attribute("COLOR_0") if source.attribute != "COLOR_0" and mask_set != "COLOR_0" else None
     ramp = _embedded_ramp(doc, material, images, notes) if embedded_ramps else None
     triangles = prim.triangles
     adjacency = _adjacency(doc, prim, len(triangles), notes)
@@ -230,10 +234,31 @@ def _primitive_item(doc, prim, outline, weights, embedded_ramps, images, notes) 
         alpha_cutoff=float(material.get("alphaCutoff", 0.5)) if material.get("alphaMode") == "MASK" else None,
         double_sided=bool(material.get("doubleSided", False)),
         ramp=ramp,
+        masks=masks,
     )
     row = {"triangles": int(item.triangles.shape[0]), "outline_normal": described,
            "adjacency": adjacency is not None, "ramp": ramp is not None}
     return item, row
+
+
+def baked_masks(prim: Primitive) -> tuple[np.ndarray | None, str | None]:
+    """((n, 2) float32 (shadow offset, outline width) or None, the COLOR set holding them) from bake-masks'
+    record ``primitive.extras.toonprep.masks`` (``{"channel": "COLOR_N", "offset": "r", "width": "a"}``); a mask
+    not baked reads neutral (0.5, 1). A record naming a set or component the primitive lacks is ignored."""
+    extras = prim.json.get("extras")
+    owned = extras.get("toonprep") if isinstance(extras, dict) else None
+    record = owned.get("masks") if isinstance(owned, dict) else None
+    channel = record.get("channel") if isinstance(record, dict) else None
+    if not isinstance(channel, str) or channel not in prim.attributes:
+        return None, None
+    values = prim.attribute(channel).reshape(prim.vertex_count, -1)
+    out = np.tile(np.array([0.5, 1.0], np.float32), (prim.vertex_count, 1))
+    for column, mask in enumerate(("offset", "width")):
+        component = record.get(mask)
+        if isinstance(component, str) and component in "rgba" and len(component) == 1 \
+                and "rgba".index(component) < values.shape[1]:
+            out[:, column] = values[:, "rgba".index(component)]
+    return out, channel
 
 
 def _morphed(prim: Primitive, values: dict[str, np.ndarray | None], weights: list[float]) -> dict:

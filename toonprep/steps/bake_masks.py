@@ -29,8 +29,9 @@ earlier bake-masks wrote it, or ``toonprep paint`` created the set and did not p
 holds data (vertex colours, a mask paint painted, bake-outline-normals' channel) needs ``overwrite``. The set as it
 was before the first bake is kept in ``primitive.extras.toonprep["masks.original.COLOR_N"]`` (the same accessor,
 no copy) and put back by :func:`remove` or when a later bake writes another set. What the bake wrote is recorded in
-``primitive.extras.toonprep.masks`` = ``{"channel", "components", "accessor"}`` (the set's values as baked: the
-set's own accessor, or a copy where vertices painted since keep their paint).
+``primitive.extras.toonprep.masks`` = ``{"channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a",
+"accessor": k}`` (k: the set's values as baked: the set's own accessor, or a copy where vertices painted since keep
+their paint); a mask an earlier bake wrote and this one does not stays recorded. The previewer reads it.
 Layering: on a re-bake, a vertex whose component no longer holds the baked value (someone painted it since) keeps
 its paint unless ``overwrite``; the others get the new bake. So a re-bake with the same options gives the same file
 byte for byte, and paint over a bake survives re-baking.
@@ -340,6 +341,12 @@ def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.nd
         owned[_ORIGINAL + channel] = {"accessor": prim.attributes[channel], "channel": channel,
                                       "position": list(prim.attributes).index(channel)}
     values, pure, kept = current.copy(), current.copy(), 0
+    layout = {mask: "rgba"[c] for mask, c in plan.components.items()}
+    for mask in ("offset", "width"):  # a mask an earlier bake wrote and this one does not: still the bake's
+        earlier = (record or {}).get(mask)
+        if mask not in layout and earlier in tuple("rgba") and earlier not in layout.values():
+            layout[mask] = earlier
+            pure[:, "rgba".index(earlier)] = baked_before[:, "rgba".index(earlier)]
     for mask, component in plan.components.items():
         new = masks[mask]
         pure[:, component] = new
@@ -353,9 +360,8 @@ def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.nd
     stored = _write(prim, channel, values, encoding)
     baked = stored if np.array_equal(_decode(values, encoding), _decode(pure, encoding)) else \
         prim.doc.add_accessor(_encode(pure, encoding), **_accessor_encoding(encoding))
-    owned[RECORD] = {"channel": channel,
-                     "components": "".join(c for c in "rgba" if "rgba".index(c) in plan.components.values()),
-                     "accessor": baked}
+    owned[RECORD] = {"channel": channel, "components": "".join(c for c in "rgba" if c in layout.values()),
+                     **{mask: layout[mask] for mask in ("offset", "width") if mask in layout}, "accessor": baked}
     if created:
         owned[RECORD]["extras_created"] = True
     row = {"mesh": prim.mesh_index, "primitive": prim.index, "label": prim.label, "vertices": n,
@@ -411,15 +417,7 @@ def remove(doc: Document) -> dict[str, Any]:
         if _record(prim) is not None:
             count += 1
             kept += _unbake(prim)
-    extras = doc.json.get("asset", {}).get("extras")
-    record = extras.get("toonprep") if isinstance(extras, dict) else None
-    steps = record.get("steps") if isinstance(record, dict) else None
-    if isinstance(steps, list):
-        steps[:] = [s for s in steps if not (isinstance(s, dict) and s.get("name") == NAME)]
-        if not steps and set(record) <= {"version", "steps"}:
-            del extras["toonprep"]
-            if not extras:
-                del doc.json["asset"]["extras"]
+    doc.unrecord_step(NAME)
     return {"primitives": count, "kept_painted": kept}
 
 
