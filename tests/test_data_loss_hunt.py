@@ -46,9 +46,7 @@ EXAMPLES = int(os.environ.get("TOONPREP_HUNT_EXAMPLES", "0") or 0)
 STEPS = int(os.environ.get("TOONPREP_HUNT_STEPS", "10"))
 RANDOM = EXAMPLES > 0
 #: Problem lines of issue-10 items still being fixed (pattern -> regression test); see the module docstring.
-KNOWN_OPEN: dict[str, str] = {  # the bake findings (generated NORMAL, set contiguity) are fixed
-    r"MESH_PRIMITIVE_TANGENT_WITHOUT_NORMAL": "test_no_op_edit_rerun_keeps_the_normal_a_tangent_space_bake_uses",
-}
+KNOWN_OPEN: dict[str, str] = {}  # every finding so far is fixed (bake: generated NORMAL, set contiguity; layers)
 
 pytestmark = pytest.mark.skipif(
     not validator.available() and os.environ.get("TOONPREP_REQUIRE_VALIDATOR") != "1",

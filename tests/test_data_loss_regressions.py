@@ -90,16 +90,14 @@ def test_rerun_of_a_no_op_keep_sharp_edit_after_paint_keeps_the_paint(tmp_path):
     check(model("Box.glb"), tmp_path, [edit, paint, edit])
 
 
-@pytest.mark.xfail(strict=True, reason="hunt finding: a no-op rerun of an edit drops a NORMAL the bake's TANGENT "
-                                       "was built on")
 @pytest.mark.parametrize("named", [True, False], ids=["named", "unnamed"])
 def test_no_op_edit_rerun_keeps_the_normal_a_tangent_space_bake_uses(tmp_path, named):
     """On a primitive without NORMAL: edit-normals align (factor 0.5) -> bake to color:0 in tangent space (TANGENT
     generated from that NORMAL) -> the same edit with factor 0 (changes nothing): NORMAL is removed but TANGENT
     stays, which the validator rejects (MESH_PRIMITIVE_TANGENT_WITHOUT_NORMAL), and the tangent-space outline
     normals lose the frame they were encoded in. Found on Fox.glb (edit smooth --as b, then flatten --keep-sharp
-    --as b through the command line); suspected: normal_layers.write_layer drops NORMAL when the stack's result is
-    the bottom layer's computed start (accessor None), although the layer and the bake's channels remain."""
+    --as b through the command line). Fixed: normal_layers.write_layer keeps the computed start as NORMAL where
+    TANGENT or NORMAL morph deltas stand on it."""
     name = {"id": "b"} if named else {}
     edit = {"operation": "align", "axis": [0.0, 1.0, 0.0], **name}
     check(cube_without_normals(tmp_path), tmp_path, [

@@ -144,11 +144,19 @@ def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
         current, accessor = reapply(old_start, old_result, current), _UNWRITTEN
     if accessor == _UNWRITTEN:
         prim.set_attribute("NORMAL", current)
-    elif accessor is None:
+    elif accessor is None and not _stands_on_normal(prim):
         prim.attributes.pop("NORMAL", None)  # it had none (morph targets are left as they are)
+    elif accessor is None:  # it had none, but TANGENT or NORMAL morph deltas (a bake's) now need one: the start
+        prim.set_attribute("NORMAL", current)
     else:
         prim.attributes["NORMAL"] = accessor
     _drop_empty_extras(prim)
+
+
+def _stands_on_normal(prim: Primitive) -> bool:
+    """True when the primitive holds data that glTF only allows with a NORMAL: TANGENT, or NORMAL morph deltas."""
+    targets = prim.json.get("targets") or []
+    return "TANGENT" in prim.attributes or any(isinstance(t, dict) and "NORMAL" in t for t in targets)
 
 
 def reapply(old_start: np.ndarray, old_result: np.ndarray, new_start: np.ndarray) -> np.ndarray:
