@@ -22,7 +22,8 @@ if [ ${#need[@]} -gt 0 ]; then
   fi
 fi
 
-python3 -m pip install --quiet --disable-pip-version-check -e ".[dev,all]"
+# meshlab (pymeshlab, GPL) is not in "all": it is installed here only so the remeshed-proxy tests run.
+python3 -m pip install --quiet --disable-pip-version-check -e ".[dev,all,meshlab]"
 npm install --prefix tools/validator --no-audit --no-fund --silent
 npm install --prefix tools/browser --no-audit --no-fund --silent
 npm install --prefix tools/downstream --no-audit --no-fund --silent  # glTF-Transform CLI and gltfpack

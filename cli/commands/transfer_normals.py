@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 NAME = "transfer-normals"
@@ -12,6 +13,7 @@ toonprep transfer-normals face.glb --proxy ellipsoid --mask color.r            #
 toonprep transfer-normals hero.glb --proxy sphere --center 0,1.62,0.02 --radius 0.11 --mesh Head --falloff 0.03
 toonprep transfer-normals hero.glb --proxy mesh:face_proxy.glb#FaceProxy --mask joint:Head --keep-sharp
 toonprep transfer-normals hero.glb --proxy smoothed:80 --material Skin --mix blend --factor 0.7
+toonprep transfer-normals head.glb --proxy remeshed:2000 --mask color.r --save-proxy head_proxy.glb
 toonprep transfer-normals hero.glb --proxy capsule --fit --mesh Arm --mapping projected --max-distance 0.05
 toonprep transfer-normals hero.glb --proxy ellipsoid --proxy-transform world --center 0,1.6,0 --radii .1,.13,.12
 toonprep transfer-normals hero.glb --proxy sphere --mesh Hair --as hair       # a second, separately named transfer
@@ -26,7 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     proxy = parser.add_argument_group("proxy (vectors in the target mesh's coordinates, see --proxy-transform)")
     proxy.add_argument("--proxy", default="ellipsoid", metavar="SPEC",
                        help="sphere, ellipsoid (default), capsule, cylinder, plane, box (rounded by --radius), "
-                            "mesh:PROXY.glb[#node] or smoothed[:ITER] (Taubin-smoothed selection, default 50)")
+                            "mesh:PROXY.glb[#node], smoothed[:ITER] (Taubin-smoothed selection, default 50) or "
+                            "remeshed[:FACES] (closed, decimated, smoothed selection, default 2000; needs pymeshlab)")
+    proxy.add_argument("--save-proxy", type=Path, metavar="FILE.glb",
+                       help="also write the mesh, smoothed or remeshed proxy used (one mesh per primitive)")
     proxy.add_argument("--center", metavar="X,Y,Z", help="proxy centre (a point on the plane)")
     proxy.add_argument("--radii", metavar="A,B,C", help="ellipsoid semi-axes, box half extents")
     proxy.add_argument("--radius", type=float, metavar="R", help="sphere/capsule/cylinder radius, box edge rounding")
@@ -52,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
+    from toonprep.errors import require
     from toonprep.steps import transfer_normals as step
 
     from ..common import load_document, output_path, parse_floats, save_document
@@ -63,7 +69,10 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
                            mapping=args.mapping, max_distance=args.max_distance, proxy_transform=args.proxy_transform,
                            **vectors, **selection_options(args))
     output_path(args)  # refuse a bad -o/--in-place before any work
+    require(args.save_proxy is None or args.save_proxy.suffix.lower() in (".glb", ".gltf"),
+            f"--save-proxy must end in .glb or .gltf, not {str(args.save_proxy)!r}")
     doc = load_document(args, ui)
+    saved_proxy = _proxy_document(step.proxy_meshes(doc, options)) if args.save_proxy is not None else None
     report = step.apply(doc, options)
     proxy = report["proxy"]
     if proxy.get("fitted"):  # in the options' form, ready to pin the proxy
@@ -72,7 +81,23 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
                                                        for k, v in shown.items()))
     report_rows(report, ui, "transfer-normals")
     report["output"] = str(save_document(doc, args, ui))
+    if saved_proxy is not None:
+        saved_proxy.save(args.save_proxy)
+        report["proxy_file"] = str(args.save_proxy)
+        ui.info(f"proxy: {args.save_proxy}")
     return report
+
+
+def _proxy_document(meshes: list) -> Any:
+    """A glTF document of the proxy meshes (POSITION, NORMAL), one mesh and node per entry."""
+    from toonprep.geometry.normals import vertex_normals
+    from toonprep.gltf.build import add_mesh, new_document
+
+    doc = new_document("toonprep transfer-normals --save-proxy")
+    for label, positions, triangles in meshes:
+        add_mesh(doc, f"proxy {label}", {"POSITION": positions, "NORMAL": vertex_normals(positions, triangles)},
+                 triangles)
+    return doc
 
 
 def _numbers(value: Any) -> str:

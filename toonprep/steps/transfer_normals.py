@@ -14,6 +14,9 @@ face instead of following every bump. Proxies (``Options.proxy``):
 * ``mesh:PROXY.glb[#node]``: the triangles of a glTF file (every mesh of its default scene, or of node ``node``
   (name or index) and its children), with its NORMAL (or angle-weighted normals when it has none).
 * ``smoothed[:ITER]``: a Taubin-smoothed copy (ITER iterations, default 50) of each primitive's selected triangles.
+* ``remeshed[:FACES]``: a closed, smooth stand-in of each primitive's selected triangles, holes closed, decimated to
+  FACES triangles (default 2000) and Taubin-smoothed (:mod:`toonprep.geometry.remesh_proxy`; needs pymeshlab).
+  :func:`proxy_meshes` gives the derived proxies' triangles (``transfer-normals --save-proxy``).
 
 Mappings (Blender's names): ``nearest-interpolated`` (closest point of the proxy, normal interpolated),
 ``projected`` (the line along the vertex normal, nearest hit either way; no hit within ``max_distance`` falls back to
@@ -43,6 +46,7 @@ import numpy as np
 from toonprep.errors import require
 from toonprep.geometry import proxies
 from toonprep.geometry.normals import outline_normals, vertex_normals
+from toonprep.geometry.remesh_proxy import DEFAULT_FACES, remeshed_proxy
 from toonprep.geometry.transfer import MeshProxy, smoothed_proxy, transfer
 from toonprep.gltf import Document, mesh_instances
 from toonprep.steps.normal_layers import unit_rows
@@ -58,7 +62,8 @@ DEFAULT_SMOOTHING = 50
 class Options(Selection):
     """The proxy and the mapping; see the module docstring. Vectors are in the proxy space (``proxy_transform``).
 
-    ``proxy``: shape name, ``mesh:PATH[#node]`` or ``smoothed[:ITER]`` (default ``ellipsoid``). ``center``:
+    ``proxy``: shape name, ``mesh:PATH[#node]``, ``smoothed[:ITER]`` or ``remeshed[:FACES]`` (default
+    ``ellipsoid``). ``center``:
     (x, y, z); ``radii``: the ellipsoid's semi-axes or the box's half extents; ``radius``: sphere, capsule and
     cylinder radius, box rounding; ``axis``: capsule/cylinder axis or plane normal; ``rotation``: ellipsoid/box
     orientation as XYZ Euler angles in degrees (Blender's default order); ``half_length``: capsule spine / cylinder
@@ -115,7 +120,11 @@ def _proxy(options: Options, targets: list[Target]) -> tuple[Callable[[Target], 
     if spec == "smoothed" or spec.startswith("smoothed:"):
         iterations = _iterations(spec)
         return (lambda target: _smoothed(target, iterations)), {"type": "smoothed", "iterations": iterations}
-    require(spec in SHAPES, f"unknown proxy {spec!r}: use {', '.join(SHAPES)}, mesh:FILE[#node] or smoothed[:ITER]")
+    if spec == "remeshed" or spec.startswith("remeshed:"):
+        faces = _remeshed_faces(spec)
+        return (lambda target: _remeshed(target, faces)), {"type": "remeshed", "faces": faces}
+    require(spec in SHAPES, f"unknown proxy {spec!r}: use {', '.join(SHAPES)}, mesh:FILE[#node], smoothed[:ITER] "
+                            "or remeshed[:FACES]")
     require(options.mapping != "nearest-vertex", "the nearest-vertex mapping needs a mesh or smoothed proxy")
     shape, fitted, rotation = _analytic(options, targets)
     described = {"type": spec, "fitted": fitted, **_parameters(shape)}
@@ -129,6 +138,34 @@ def _iterations(spec: str) -> int:
     match = re.fullmatch(r"smoothed(?::(\d+))?", spec)
     require(match is not None, f"bad proxy {spec!r}: use smoothed or smoothed:ITER (an integer)")
     return int(match.group(1)) if match.group(1) else DEFAULT_SMOOTHING
+
+
+def _remeshed_faces(spec: str) -> int:
+    match = re.fullmatch(r"remeshed(?::(\d+))?", spec)
+    require(match is not None, f"bad proxy {spec!r}: use remeshed or remeshed:FACES (an integer)")
+    return int(match.group(1)) if match.group(1) else DEFAULT_FACES
+
+
+def _remeshed(target: Target, faces: int) -> MeshProxy:
+    """The closed, smooth remeshed stand-in of the target's selected triangles (any corner selected)."""
+    prim = target.primitive
+    keep = target.selected[prim.triangles].any(axis=1)
+    require(keep.any(), f"{prim.label}: no selected triangle to build the remeshed proxy from")
+    points, triangles = remeshed_proxy(target.points, prim.triangles[keep], faces, groups=target.groups)
+    return MeshProxy.build(points, triangles, vertex_normals(points, triangles).astype(np.float64))
+
+
+def proxy_meshes(doc: Document, options: Options) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``[(primitive label, positions (k,3), triangles (t,3))]``: the proxy :func:`apply` would use for each
+    selected primitive, in the proxy space; one entry for a ``mesh:`` proxy. Analytic shapes are refused."""
+    require(options.proxy.split(":")[0] not in SHAPES, "--save-proxy needs a mesh, smoothed or remeshed proxy")
+    targets = [t for t in prepare(doc, NAME, options, options.proxy_transform) if (t.weight > 0.0).any()]
+    proxy_for, _ = _proxy(options, targets)
+    if options.proxy.startswith("mesh:"):
+        mesh = proxy_for(targets[0]) if targets else _mesh_proxy(options.proxy[5:], options.proxy_transform)
+        return [("mesh", mesh.positions, mesh.triangles)]
+    built = [(t.primitive.label, proxy_for(t)) for t in targets]
+    return [(label, mesh.positions, mesh.triangles) for label, mesh in built]
 
 
 def _smoothed(target: Target, iterations: int) -> MeshProxy:
