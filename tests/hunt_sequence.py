@@ -258,6 +258,7 @@ class Session:
         self.kept_alpha: list[tuple[tuple[int, int], str, float]] = []  # (primitive, COLOR_n, quantum) this step
         self.replaced: dict[str, Path] = {}  # channel the bake now in the file replaced -> snapshot before that
         self.due_back: list[tuple[str, Path]] = []  # replaced channels this step must have put back
+        self.bake_written: set[str] = set()  # channels the bakes in the file wrote (seen appearing, or targeted)
         self.previous = self._snapshot("start")
 
     # -------------------------------------------------------------------------------------------- running
@@ -288,6 +289,11 @@ class Session:
         step_allowance = self._model(action, before)
         if action["step"] in (*NORMAL_STEPS, "paint") and _normals_changed(old, new):
             self.normal_edited = True
+        if action["step"] == "bake-outline-normals":
+            appeared = _semantics(new) - _semantics(old)
+            self.bake_written = (self.bake_written | appeared | {bake_channel(action["options"])[1]}) & _semantics(new)
+        elif action["step"] == "remove-bake":
+            self.bake_written = set()
         for line in oracle.compare(self.input, new, self._input_allowance()):
             self.problems.append(f"{where}: vs the input: {line}")
         for line in oracle.compare(old, new, step_allowance, skip_owned=True):
@@ -414,7 +420,7 @@ class Session:
             self.overwritten.add(channel)
         for replaced in [c for c in self.replaced if c != channel]:  # the bake moved away: C must come back
             self.due_back.append((replaced, self.replaced.pop(replaced)))
-        if channel and channel not in self.replaced and any(
+        if channel and channel not in self.replaced and channel not in self.bake_written and any(
                 channel in prim.get("attributes", {}) for mesh in old.json.get("meshes", [])
                 for prim in mesh.get("primitives", [])):
             self.replaced[channel] = before  # what the bake replaces now (input data, paint, a neutral set)
@@ -532,6 +538,12 @@ def _quantum(options: dict[str, Any]) -> float:
     encoding = options.get("encoding") or ("unorm8" if options.get("preset") == "liltoon" or
                                            options.get("target", "").startswith("color") else "float")
     return {"unorm8": 0.5 / 255, "unorm16": 0.5 / 65535}.get(encoding, 0.0) + 1e-7
+
+
+def _semantics(asset: oracle.Asset) -> set[str]:
+    """Every attribute name of the asset's primitives (toonprep's own edge meshes aside)."""
+    return {name for mesh in asset.json.get("meshes", []) if not oracle.is_owned(mesh)
+            for prim in mesh.get("primitives", []) for name in prim.get("attributes", {})}
 
 
 def _normals_changed(old: oracle.Asset, new: oracle.Asset) -> bool:
