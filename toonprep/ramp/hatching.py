@@ -169,7 +169,7 @@ def _sequence(spec: HatchSpec, size: int) -> tuple[np.ndarray, np.ndarray, np.nd
         return families[0]
     main, cross = families[0], _strokes(spec, need, 1)
     curve = _coverage_curve(_first_stroke(*main, spec.stroke_width, size), need)
-    split = int(np.searchsorted(curve, spec.cross_hatch))  # the first family alone reaches the cross-hatch tone
+    split = min(int(np.searchsorted(curve, spec.cross_hatch)), need)  # the first family alone reaches that tone
     rest = need - split
     # main[:split], then main[split:] and cross[:rest] alternating
     return tuple(  # type: ignore[return-value]
