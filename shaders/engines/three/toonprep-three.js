@@ -100,6 +100,20 @@ export function outlineSourceOf(geometry, requested = 'auto') {
 const RAMPS = new WeakMap();
 
 /** The ramp `toonprep bake-ramp --embed` gave a material: { texture, halfLambert, scale, v }, or undefined. */
+/**
+ * bake-masks' record (primitive extras -> geometry.userData.toonprep.masks): { channel (glTF name), attribute (three
+ * name), offset, width } with offset/width the vec4 component ('x'..'w') of each baked mask, or null; null without a
+ * record or when the geometry lacks the set. Shaders read N.L + (2 * offset - 1) and hull width * width.
+ */
+export function masksOf(geometry) {
+  const record = geometry.userData && geometry.userData.toonprep && geometry.userData.toonprep.masks;
+  if (!record || typeof record.channel !== 'string') return null;
+  const attribute = threeAttributeName(record.channel);
+  if (!geometry.attributes[attribute]) return null;
+  const xyzw = { r: 'x', g: 'y', b: 'z', a: 'w' };
+  return { channel: record.channel, attribute, offset: xyzw[record.offset] || null, width: xyzw[record.width] || null };
+}
+
 export function embeddedRamp(material) {
   return RAMPS.get(material);
 }
@@ -329,13 +343,19 @@ function hullGeometry(geometry, source) {
   }
   hull.morphTargetsRelative = geometry.morphTargetsRelative;
   hull.drawRange = { ...geometry.drawRange };
-  const color0 = geometry.attributes.color;
-  const mask = color0 && color0.itemSize === 4 && source.encoding !== 'color' ? (i) => color0.getW(i) : () => 1;
+  const masks = masksOf(geometry);
+  const color0 = masks && masks.channel === 'COLOR_0' ? null : geometry.attributes.color; // COLOR_0 holding masks
+  const alpha = color0 && color0.itemSize === 4 && source.encoding !== 'color' ? (i) => color0.getW(i) : () => 1;
+  const baked = masks && masks.width ? geometry.attributes[masks.attribute] : null;
+  const component = baked ? 'xyzw'.indexOf(masks.width) : -1;
+  const bakedWidth = baked && component < baked.itemSize ? (i) => baked.getComponent(i, component) : () => 1;
+  const mask = (i) => alpha(i) * bakedWidth(i); // bake-masks' width times COLOR_0's alpha, as the previewer
   const count = geometry.attributes.position.count;
   if (source.attribute) {
     const channel = geometry.attributes[source.attribute];
     const values = vec4Copy(channel, mask);
     if (source.encoding !== 'color') for (let i = 0; i < count; i += 1) values[4 * i + 3] = mask(i);
+    else if (baked) for (let i = 0; i < count; i += 1) values[4 * i + 3] *= bakedWidth(i);
     hull.setAttribute('color', new BufferAttribute(values, 4));
     const deltas = geometry.morphAttributes[source.attribute];
     const targets = (geometry.morphAttributes.position || []).length;
@@ -469,9 +489,16 @@ ${DEFORM_PARS}
 varying vec3 vWorldPosition;
 varying vec3 vWorldNormal;
 varying vec2 vToonUv;
+#ifdef TOONPREP_SHADOW_OFFSET
+attribute vec4 TOONPREP_MASK_ATTRIBUTE;  // bake-masks' COLOR set (masksOf)
+varying float vShadowOffset;
+#endif
 void main() {
 ${DEFORM}
   vec4 world = modelMatrix * vec4(transformed, 1.0);
+#ifdef TOONPREP_SHADOW_OFFSET
+  vShadowOffset = TOONPREP_MASK_ATTRIBUTE.TOONPREP_OFFSET_COMPONENT;
+#endif
   vWorldPosition = world.xyz;
   vWorldNormal = transpose(inverse(mat3(modelMatrix))) * objectNormal;
   vToonUv = uv;
@@ -507,6 +534,9 @@ uniform bool flatNormals;
 varying vec3 vWorldPosition;
 varying vec3 vWorldNormal;
 varying vec2 vToonUv;
+#ifdef TOONPREP_SHADOW_OFFSET
+varying float vShadowOffset;
+#endif
 
 void main() {
   #include <logdepthbuf_fragment>
@@ -525,13 +555,16 @@ void main() {
   vec3 L = normalize(lightDirection);
   vec3 V = normalize(cameraPosition - vWorldPosition);
   float nDotL = dot(N, L);
+#ifdef TOONPREP_SHADOW_OFFSET
+  nDotL += 2.0 * vShadowOffset - 1.0;  // bake-masks: below 0.5 falls into shadow sooner
+#endif
 
   vec3 diffuse;
   if (useRamp) {
-    float u = rampHalfLambert ? 0.5 * nDotL + 0.5 : max(nDotL, 0.0);
+    float u = clamp(rampHalfLambert ? 0.5 * nDotL + 0.5 : nDotL, 0.0, 1.0);
     diffuse = rampScale * texture2D(ramp, vec2(u, rampV)).rgb;
   } else {
-    float I = max(nDotL, 0.0);
+    float I = clamp(nDotL, 0.0, 1.0);
     if (bands > 0) I = ceil(I * float(bands)) / float(bands);
     diffuse = vec3(max(I, ambient));
   }
@@ -615,10 +648,13 @@ export function applyToonShading(object3d, options = {}) {
   const toonMaterials = [];
   const toonOf = (original, geometry) => {
     const outline = geometry.userData && geometry.userData.toonprep && geometry.userData.toonprep.outline_normals;
-    const colorIsData = Boolean(outline && Array.isArray(outline.channels) && outline.channels.includes('COLOR_0'));
+    const masks = masksOf(geometry);
+    const colorIsData = Boolean(outline && Array.isArray(outline.channels) && outline.channels.includes('COLOR_0'))
+      || Boolean(masks && masks.channel === 'COLOR_0');
     const vertexColors = Boolean(geometry.attributes.color) && !colorIsData && original.vertexColors !== false;
     const flat = !geometry.attributes.normal;
-    const key = `${vertexColors}|${flat}`;
+    const offset = masks && masks.offset ? `${masks.attribute}.${masks.offset}` : '';
+    const key = `${vertexColors}|${flat}|${offset}`;
     let variants = cache.get(original);
     if (!variants) cache.set(original, (variants = new Map()));
     if (variants.has(key)) return variants.get(key);
@@ -628,6 +664,8 @@ export function applyToonShading(object3d, options = {}) {
       vertexShader: TOON_VERTEX,
       fragmentShader: TOON_FRAGMENT,
       vertexColors,
+      defines: offset ? { TOONPREP_SHADOW_OFFSET: '', TOONPREP_MASK_ATTRIBUTE: masks.attribute,
+        TOONPREP_OFFSET_COMPONENT: masks.offset } : {},
       side: original.side,
       uniforms: {
         ...shared,
