@@ -110,6 +110,30 @@ def test_ctrl_c_keeps_the_finished_strokes_and_the_next_start_offers_them(xserve
     assert out.read_bytes() == replay.read_bytes() and not recovery.exists()
 
 
+def test_a_lost_x_connection_keeps_every_finished_stroke(xserver, tmp_path):  # noqa: F811
+    """The X server goes away mid-session (its own Xvfb, killed): the process ends, the autosave holds the stroke."""
+    read, write = os.pipe()
+    server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "640x480x24", "-nolisten", "tcp"],
+                              pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        env = {**xserver, "DISPLAY": ":" + pipe.readline().strip()}
+    model = tmp_path / "ball.glb"
+    sphere_document().save(model)
+    recovery = tmp_path / "ball.toon.glb.paint-recovery.json"
+    window = paint_window(env, model, "--radius", "0.3", "--strength", "1", "--direction", "0,1,0")
+    try:
+        window.drag((150, 120), (170, 125))
+        wait_for(recovery.exists)
+        server.kill()
+        server.wait(10)
+        window.process.wait(30)  # gone with its display
+    finally:
+        window.kill()
+        server.kill()
+    assert len(load_strokes(recovery, Brush())) == 1 and not (tmp_path / "ball.toon.glb").exists()
+
+
 def test_the_first_mask_stroke_shows_in_a_shaded_mask_view(xserver, tmp_path):  # noqa: F811
     model = tmp_path / "ball.glb"
     sphere_document().save(model)

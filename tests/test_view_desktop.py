@@ -69,8 +69,11 @@ class Window:
             found = subprocess.run(["xdotool", "search", "--name", title], env=self.env, capture_output=True,
                                    text=True)
             if found.stdout.split():
-                time.sleep(0.5)  # the first frame
-                return found.stdout.split()[-1]
+                self.id = found.stdout.split()[-1]
+                while not self.capture().any():  # black until the first frame (no background here is black)
+                    assert time.monotonic() < deadline, "the window showed no frame"
+                    time.sleep(0.2)
+                return self.id
             time.sleep(0.2)
         raise AssertionError(f"no window named {title!r}")
 
@@ -97,14 +100,25 @@ class Window:
         if modifier:
             self.xdotool("keyup", modifier)
 
-    def picture(self) -> np.ndarray:
+    def capture(self) -> np.ndarray:
         """What the X server shows in the window now: (H, W, 3) uint8."""
         from PIL import Image
 
-        time.sleep(0.4)  # the frame after the last event
         data = subprocess.run(["import", "-window", self.id, "png:-"], env=self.env, capture_output=True,
                               check=True).stdout
         return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+    def picture(self) -> np.ndarray:
+        """The window's picture once it settled after the last event (three captures 0.3 s apart agree)."""
+        time.sleep(0.3)
+        shots = [self.capture()]
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            shots.append(self.capture())
+            if len(shots) >= 3 and np.array_equal(shots[-1], shots[-2]) and np.array_equal(shots[-2], shots[-3]):
+                break
+        return shots[-1]
 
     def shot(self, folder: Path, count: int) -> str:
         """Press F12 and wait for screenshot number ``count``; returns the preview command the window printed."""
@@ -244,16 +258,22 @@ def test_watch_reloads_the_changed_file_and_keeps_the_camera(xserver, tmp_path):
         window.kill()
 
 
-def test_animation_keys_pose_the_model_as_preview_pose(xserver, tmp_path):
+def corpus_window(env: dict, tmp_path: Path, name: str) -> tuple[Window, Path]:
+    """The window on corpus model ``name`` (HUD off), or a skip without the corpus."""
     from conftest import MODELS
 
-    source = MODELS / "BoxAnimated.glb"
+    source = MODELS / name
     if not source.is_file():
         pytest.skip("real model corpus not found")
-    window = Window(xserver, ["view", str(source), "--size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-dir",
-                              str(tmp_path)], "toonprep view", tmp_path)
+    window = Window(env, ["view", str(source), "--size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-dir",
+                          str(tmp_path)], "toonprep view", tmp_path)
+    window.keys("h")
+    return window, source
+
+
+def test_animation_keys_pose_the_model_as_preview_pose(xserver, tmp_path):
+    window, _ = corpus_window(xserver, tmp_path, "BoxAnimated.glb")
     try:
-        window.keys("h")
         rest = window.picture()
         window.keys(*["Right"] * 30)  # one second on
         command = window.shot(tmp_path, 1)
@@ -267,16 +287,9 @@ def test_animation_keys_pose_the_model_as_preview_pose(xserver, tmp_path):
 
 
 def test_morph_weight_keys_change_the_shape_and_are_never_saved(xserver, tmp_path):
-    from conftest import MODELS
-
-    source = MODELS / "AnimatedMorphCube.glb"
-    if not source.is_file():
-        pytest.skip("real model corpus not found")
+    window, source = corpus_window(xserver, tmp_path, "AnimatedMorphCube.glb")
     before_bytes = source.read_bytes()
-    window = Window(xserver, ["view", str(source), "--size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-dir",
-                              str(tmp_path)], "toonprep view", tmp_path)
     try:
-        window.keys("h")
         rest = window.picture()
         window.keys(*["Prior"] * 10)  # the first target's weight to 1
         command = window.shot(tmp_path, 1)

@@ -367,7 +367,7 @@ class ToonWindow:
         width, height = self.window.GetSize()
         if (width, height) != tuple(self.options.size) and width > 0 and height > 0:
             self.options = dataclasses.replace(self.options, size=(width, height))
-        dragging = self._drag is not None
+        dragging = self.interacting()
         started = time.perf_counter()
         image = self.frame(fast=dragging, scale=self._drag_scale if dragging else 1.0)
         if not dragging:  # a still frame slower than 1/20 s: drag frames at half the pixels a side
@@ -379,6 +379,10 @@ class ToonWindow:
         self.window.Render()
         self.frames += 1
         self._dirty = False
+
+    def interacting(self) -> bool:
+        """Whether a button is held (frames are drawn fast meanwhile)."""
+        return self._drag is not None
 
     def _update_overlays(self) -> None:
         self._hud.SetVisibility(self._show_hud)

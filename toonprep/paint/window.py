@@ -241,6 +241,9 @@ class PaintWindow(ToonWindow):
         self.update_rows(self.session.dab(point))
         self.dab_times.append(time.perf_counter() - started)
 
+    def interacting(self) -> bool:
+        return self._painting or super().interacting()
+
     def _on_move(self, *_: Any) -> None:
         if self._painting:
             self.paint_to(*self.interactor.GetEventPosition())
