@@ -273,3 +273,9 @@ def test_preview_command_styles_a_real_model(renderer, models_dir, tmp_path, cap
     assert main(["preview", str(model), "--style", "hatching", "--tam", str(tmp_path / "bad.json"),
                  "-o", str(tmp_path / "y.png")]) == 2
     assert "tones must increase" in capsys.readouterr().err and not (tmp_path / "y.png").exists()
+
+
+@pytest.mark.parametrize("cross", [0.0, 0.9])
+def test_cross_hatch_tone_at_either_end_still_bakes(cross):
+    tam = bake_tam(HatchSpec(tones=(0.2, 0.4), cross_hatch=cross, size=64, min_size=16))
+    assert np.max(np.abs(tam.coverage - [0.2, 0.4])) <= 0.02
