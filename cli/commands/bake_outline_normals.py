@@ -106,6 +106,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="weld positions within D model units (never two corners of one triangle; default 0: bit-identical)",
     )
     how.add_argument(
+        "--compensate",
+        action="store_true",
+        help="keep the hull width constant at hard edges and corners: scale each outline vector by the largest "
+        "1/cos of the angle to the faces at its position (clamped to 4); attribute target only (threejs preset: "
+        "its decode keeps the length)",
+    )
+    how.add_argument(
         "--no-morph-targets",
         action="store_true",
         help="do not write morph-target deltas of the channel (default: one per target that moves positions)",
@@ -131,6 +138,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         overwrite=args.overwrite,
         next_free=args.next_free,
         fill_sets=args.fill_sets,
+        compensate=args.compensate,
     )
     step.plan_of(options)  # refuse bad options before reading the file
     output_path(args)

@@ -22,7 +22,7 @@ void main() {
     #include <begin_vertex>
     #include <morphtarget_vertex>
     #include <skinning_vertex>
-    vec3 n = _outline_normal;            // length kept: a bake may scale it
+    vec3 n = _outline_normal;            // length kept: bake-outline-normals --compensate stores the width factor
     #ifdef USE_SKINNING
         mat4 skinMatrix = bindMatrixInverse * (skinWeight.x * boneMatX + skinWeight.y * boneMatY +
                                                skinWeight.z * boneMatZ + skinWeight.w * boneMatW) * bindMatrix;

@@ -41,6 +41,14 @@ row's ``tangent_frame`` and notes say which. COLOR_N and TEXCOORD_N sets must be
 the next free one is refused unless ``fill_sets`` (the ``unity-uv`` preset) adds the missing lower sets (COLOR
 white, TEXCOORD zero), which the report lists.
 
+Compensation (``compensate``): a hull pushed along a smoothed normal is thinner than its width where the faces
+turn away from that normal (cube corner 0.58, 90-degree edge 0.71). Each vertex then also gets the factor
+:func:`toonprep.geometry.hull_width.compensation_factors` (the largest ``1 / cos`` over the faces of its welded
+position, clamped to :data:`COMPENSATE_CLAMP`) as the length of the ``attribute`` vector (its decode, ``n =
+value.xyz``, keeps the length: shaders must not normalise it). The other targets are refused: glTF requires a unit
+TANGENT.xyz, octahedral codes and colour rgb hold unit vectors, and COLOR alpha already holds the width mask (a factor
+multiplied in would compound on every re-bake that keeps the alpha). Morph targets get the factor of their own shape.
+
 Safety: a channel that holds data toonprep did not write is replaced only with ``overwrite`` (``next_free`` stores
 COLOR/TEXCOORD outline normals in the next free set instead); so is TANGENT for the ``tangent`` target when the
 material has a normal texture. A COLOR set that is constant white (exporters' default) or that ``toonprep paint``
@@ -65,6 +73,7 @@ import numpy as np
 
 from toonprep.errors import ToonprepError, require
 from toonprep.geometry.encodings import encode_unit_to_color, octahedral_encode, octahedral_encode_unorm, quantize_unorm
+from toonprep.geometry.hull_width import compensation_factors
 from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals, vertex_normals
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
@@ -103,6 +112,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "threejs": {"target": "attribute", "name": "_OUTLINE_NORMAL", "space": "object", "encoding": "float"},
 }
 UNSIGNED_BYTE, UNSIGNED_SHORT = 5121, 5123
+#: Largest width factor ``compensate`` stores (a face 75.5 degrees or more from the outline normal).
+COMPENSATE_CLAMP = 4.0
 _CHANGED_DEGREES = 0.01  # a vertex "changed direction" when its outline normal is farther than this from NORMAL
 
 
@@ -123,7 +134,8 @@ class Options:
     back when the bake is redone elsewhere or removed, :func:`remove`). ``next_free``: when the COLOR/TEXCOORD
     target holds data, store in the next free set of that kind instead (default False). ``fill_sets``: allow a set
     number beyond the next free one by adding the missing lower sets (COLOR white, TEXCOORD zero; default False,
-    the ``unity-uv`` preset sets it).
+    the ``unity-uv`` preset sets it). ``compensate``: store the hull width factor that keeps the width constant at
+    hard edges and corners as the vector's length (attribute target only); default False.
     """
 
     preset: str | None = None
@@ -139,6 +151,7 @@ class Options:
     overwrite: bool = False
     next_free: bool = False
     fill_sets: bool | None = None
+    compensate: bool = False
 
 
 @dataclass(frozen=True)
@@ -203,6 +216,10 @@ def plan_of(options: Options) -> Plan:
                     f"width must be a number in [0, 1] or a channel such as color.r or _WIDTH, got {width!r}")
     if isinstance(width, float):
         require(0.0 <= width <= 1.0, f"width must lie in [0, 1], got {width}")
+    require(not options.compensate or target == "attribute",
+            f"compensate stores the width factor as the outline vector's length, which the {target} target cannot "
+            f"hold (tangent: glTF requires a unit TANGENT.xyz; uv: octahedral unit vectors; color: unit rgb, and its "
+            f"alpha is the width mask); use the attribute target (the threejs preset, the default)")
     require(options.scope in SCOPES, f"scope must be one of {', '.join(SCOPES)}, got {options.scope!r}")
     require(options.weighting in WEIGHTINGS, f"weighting must be one of {', '.join(WEIGHTINGS)}")
     require(np.isfinite(options.weld_tolerance) and options.weld_tolerance >= 0, "weld tolerance must be >= 0")
@@ -682,6 +699,15 @@ def _bake_set(
     groups, _ = weld_positions(points, options.weld_tolerance, all_triangles if options.weld_tolerance > 0 else None)
     world = outline_normals(points, all_triangles, groups, options.weighting, fallback)
     offsets = np.cumsum([0] + [p.vertex_count for p in prims])
+    factors: list[dict[int | None, np.ndarray]] = [{} for _ in prims]  # None: the base shape; t: morph target t
+
+    def compensated(shape_points: np.ndarray, shape: np.ndarray, key: int | None, members) -> None:
+        if options.compensate:
+            factor = compensation_factors(shape_points, all_triangles, groups, shape, COMPENSATE_CLAMP)
+            for k in members:
+                factors[k][key] = factor[offsets[k]:offsets[k + 1]]
+
+    compensated(points, world, None, range(len(prims)))
     morphed: list[dict[int, np.ndarray]] = [{} for _ in prims]
     if options.morph_targets:
         for mesh in sorted({p.mesh_index for p in prims}):
@@ -695,13 +721,14 @@ def _bake_set(
                     if delta is not None:
                         moved[offsets[k]:offsets[k + 1]] = _to_world_points(base[k] + delta, matrices[k])
                 shape = outline_normals(moved, all_triangles, groups, options.weighting, fallback)
+                compensated(moved, shape, t, members)
                 for k in members:
                     morphed[k][t] = _to_object_normals(shape[offsets[k]:offsets[k + 1]], matrices[k])
     out = []
     for k, matrix in enumerate(matrices):
         part = slice(offsets[k], offsets[k + 1])
         count = int(np.count_nonzero(np.bincount(groups[part])))
-        out.append((k, (_to_object_normals(world[part], matrix), morphed[k], count)))
+        out.append((k, (_to_object_normals(world[part], matrix), morphed[k], count, factors[k])))
     return out
 
 
@@ -730,8 +757,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------ storing
-def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, np.ndarray], groups: int
-           ) -> dict[str, Any]:
+def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, np.ndarray], groups: int,
+           factors: dict[int | None, np.ndarray]) -> dict[str, Any]:
     prim, plan = job.prim, job.plan
     view, targets = _restored(prim)
     created = "extras" not in prim.json or (_record(prim) or {}).get("extras_created") is True
@@ -768,7 +795,7 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
         written.insert(-1, name)
         kind = "white" if name.startswith("COLOR_") else "zero"
         job.notes.append(f"{name} added ({kind}): glTF needs contiguous {name.split('_')[0]} sets")
-    code = _encode(plan, job, outline, job.normals, job.tangents)[0]
+    code = _encode(plan, job, outline, job.normals, job.tangents, factors.get(None))[0]
     for target in prim.json.get("targets", []):
         target.pop(plan.channel, None)  # a replaced channel's deltas are kept in the record
     _set(prim, plan, code)  # in the replaced channel's place among the attributes, else last
@@ -776,7 +803,7 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
     deltas = 0
     for t, shape in sorted(morphed.items()):
         normals_t, tangents_t = _morphed_frame(prim, t, job)
-        delta = _encode(plan, job, shape, normals_t, tangents_t)[1] - stored
+        delta = _encode(plan, job, shape, normals_t, tangents_t, factors.get(t, factors.get(None)))[1] - stored
         if plan.target == "color":
             delta[:, 3] = 0.0  # the width does not morph
         if np.abs(delta).max() > 0:
@@ -831,11 +858,15 @@ def _morphed_frame(prim: Primitive, t: int, job: _Job) -> tuple[np.ndarray | Non
 
 
 def _encode(
-    plan: Plan, job: _Job, n: np.ndarray, normals: np.ndarray | None, tangents: np.ndarray | None
+    plan: Plan, job: _Job, n: np.ndarray, normals: np.ndarray | None, tangents: np.ndarray | None,
+    factor: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(what the accessor stores, the exact value it stands for, as the accessor decodes) for normals ``n``."""
+    """(what the accessor stores, the exact value it stands for, as the accessor decodes) for normals ``n``;
+    ``factor`` (n,): the compensation of each vertex (the vector's length; attribute and tangent targets)."""
     local = to_tangent_space(n, normals, tangents).astype(np.float64) if plan.space == "tangent" else n
     count = n.shape[0]
+    if factor is not None and plan.target in ("attribute", "tangent"):
+        local = np.asarray(local, np.float64) * factor[:, None]
     if plan.target == "attribute":
         return local, local
     if plan.target == "tangent":
