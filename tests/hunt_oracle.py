@@ -34,11 +34,13 @@ ALL = None  # an allowance for every component of an attribute
 
 @dataclass
 class Asset:
-    """A parsed glTF file: its JSON and the bytes of every buffer (external files and data URIs read)."""
+    """A parsed glTF file: its JSON and the bytes of every buffer and image (external files and data URIs read
+    when the file is, so a later write to those files does not change what this asset holds)."""
 
     path: Path
     json: dict[str, Any]
     buffers: list[bytes]
+    images: dict[int, bytes] = field(default_factory=dict)  # bytes of images with a URI, read with the file
 
     def external_files(self) -> set[Path]:
         """Files beside the asset that it references (buffers and images with a relative URI)."""
@@ -82,7 +84,9 @@ def read_asset(path: Path) -> Asset:
         else:
             assert i == 0 and binary is not None, f"{path.name}: buffer {i} has no data"
             buffers.append(binary)
-    return Asset(path, gltf, buffers)
+    images = {i: _uri_bytes(image["uri"], path.parent) for i, image in enumerate(gltf.get("images", []))
+              if isinstance(image.get("uri"), str)}
+    return Asset(path, gltf, buffers, images)
 
 
 def _view_slice(asset: Asset, view_index: int) -> tuple[np.ndarray, int]:
@@ -487,7 +491,8 @@ def image_content(asset: Asset, index: int) -> tuple[bytes, str | None]:
     if "bufferView" in image:
         raw, _ = _view_slice(asset, image["bufferView"])
         return raw.tobytes(), image.get("mimeType")
-    return _uri_bytes(image["uri"], asset.path.parent), image.get("mimeType")
+    data = asset.images.get(index)
+    return (data if data is not None else _uri_bytes(image["uri"], asset.path.parent)), image.get("mimeType")
 
 
 def _compare_images(before: Asset, after: Asset, skip_owned: bool) -> list[str]:

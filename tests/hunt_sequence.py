@@ -232,14 +232,20 @@ def bake_channel(options: dict[str, Any]) -> tuple[str, str]:
 class Session:
     """One input and the actions applied to it, with every invariant checked after each (module docstring)."""
 
-    def __init__(self, source: Path, workdir: Path, validate: bool = True):
-        self.source = Path(source)
+    def __init__(self, source: Path, workdir: Path, validate: bool = True, in_folder: bool = False):
+        self.source = self.original = Path(source)
+        self.in_folder = in_folder
         self.workdir = Path(workdir)
         self.snapshots_dir = self.workdir / "snapshots"
         self.outputs_dir = self.workdir / "out"
         self.snapshots_dir.mkdir(parents=True, exist_ok=True)
         self.outputs_dir.mkdir(parents=True, exist_ok=True)
         self.validate = validate
+        if in_folder:  # work beside a copy of the input, so saves can land on its own name and files
+            copied = self.outputs_dir / self.source.name
+            for needed in {self.source.resolve(), *oracle.read_asset(self.source).external_files()}:
+                shutil.copyfile(needed, self.outputs_dir / needed.relative_to(self.source.resolve().parent))
+            self.source = copied
         self.input = oracle.read_asset(self.source)
         self.doc = load(self.source)
         self.actions: list[dict[str, Any]] = []
@@ -259,6 +265,9 @@ class Session:
         self.replaced: dict[str, Path] = {}  # channel the bake now in the file replaced -> snapshot before that
         self.due_back: list[tuple[str, Path]] = []  # replaced channels this step must have put back
         self.bake_written: set[str] = set()  # channels the bakes in the file wrote (seen appearing, or targeted)
+        if in_folder:  # the input's files are needed by the input until a save replaces it
+            self.outputs[self.source.resolve()] = {f: _sha(f) for f in {self.source.resolve(),
+                                                                        *self.input.external_files()}}
         self.previous = self._snapshot("start")
 
     # -------------------------------------------------------------------------------------------- running
@@ -507,8 +516,8 @@ class Session:
             import validator
 
             files = self.snapshots + sorted(self.outputs)
-            reports = validator.validate_many([self.source, *files])
-            base = reports[self.source]
+            reports = validator.validate_many([self.original, *files])
+            base = reports[self.original]
             for path in files:
                 new = validator.new_issues(base, reports[path])
                 if new:
@@ -516,14 +525,14 @@ class Session:
                                        if i["severity"] <= 1 and any(n.startswith(i["code"] + " ") for n in new)})
                     self.problems.append(f"{path.name}: validator reports new issues {new}: {messages[:3]}")
         if replay and self.actions:
-            again = Session(self.source, self.workdir / "replay", validate=False)
+            again = Session(self.original, self.workdir / "replay", validate=False, in_folder=self.in_folder)
             for action in self.actions:
                 again.run(action)
             for mine, theirs in zip(self.snapshots, again.snapshots, strict=True):
                 if mine.read_bytes() != theirs.read_bytes():
                     self.problems.append(f"replaying the same actions gave different bytes at {mine.name}")
                     break
-            for path in sorted(self.outputs):
+            for path in sorted(p for p in self.outputs if p.is_file()):
                 twin = again.outputs_dir / path.name
                 if twin.read_bytes() != path.read_bytes():
                     self.problems.append(f"replaying the same actions gave a different {path.name}")
@@ -571,9 +580,9 @@ def _sha(path: Path) -> str:
 
 
 def run_actions(source: Path, workdir: Path, actions: list[dict[str, Any]], validate: bool = True,
-                replay: bool = True) -> Session:
+                replay: bool = True, in_folder: bool = False) -> Session:
     """A :class:`Session` that ran ``actions`` and its final checks (regression tests call this)."""
-    session = Session(source, workdir, validate=validate)
+    session = Session(source, workdir, validate=validate, in_folder=in_folder)
     for action in actions:
         session.run(action)
     session.finish(replay=replay)

@@ -34,8 +34,8 @@ from pathlib import Path
 
 import pytest
 import validator
-from conftest import CORPUS, MODELS
-from hunt_sequence import Session, edit_instance_field
+from conftest import CORPUS, MODELS, corpus_params
+from hunt_sequence import Session, edit_instance_field, run_actions
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, precondition, rule
@@ -192,7 +192,7 @@ class DataLossHunt(RuleBasedStateMachine):
 
     @initialize(model=st.sampled_from(MODEL_PATHS))
     def load_model(self, model: Path) -> None:
-        self.session = Session(model, Path(tempfile.mkdtemp(prefix="toonprep-hunt-")))
+        self.session = Session(model, Path(tempfile.mkdtemp(prefix="toonprep-hunt-")), in_folder=True)
 
     def _run(self, action: dict) -> None:
         self.session.run(action)
@@ -257,9 +257,11 @@ class DataLossHunt(RuleBasedStateMachine):
         for action in EXAMPLE_PIPELINE:
             self._run(action)
 
-    @rule(name=st.sampled_from(["a", "b"]), suffix=st.sampled_from([".glb", ".gltf"]), reload=st.booleans())
+    @rule(name=st.sampled_from(["a", "b", "input"]), suffix=st.sampled_from([".glb", ".gltf"]), reload=st.booleans())
     def save(self, name: str, suffix: str, reload: bool) -> None:
-        self._run({"step": "save", "name": name + suffix, "reload": reload})
+        """Save beside the input (a copy in the session's folder): as a.*, b.*, or over the input's own name."""
+        stem = self.session.source.stem if name == "input" else name
+        self._run({"step": "save", "name": stem + suffix, "reload": reload})
 
     def teardown(self) -> None:
         if self.session is None:
@@ -374,3 +376,34 @@ def test_the_oracle_reports_damage(models_dir, name, kind):
     allowed.allow("NORMAL")
     if kind == "attribute value":  # an allowance lets exactly that channel change
         assert hunt_oracle.compare(source, hunt_oracle.Asset(source.path, gltf, buffers), allowed) == []
+
+
+# ------------------------------------------------------------------------------------------- every model, once
+def full_session(name: str) -> list[dict]:
+    """One of every action kind, in an order that makes them meet (what the hunt draws at random)."""
+    edit = {"operation": "align", "axis": [0.0, 1.0, 0.0], "factor": 0.5}
+    instance = edit_instance_field()
+    return [
+        *EXAMPLE_PIPELINE,
+        {"step": "paint", "strokes": [{"brush": "mask", "at": [0.5], "radius": 4.0, "strength": 1.0,
+                                       "channel": "color.a", "value": 0.25},
+                                      {"brush": "toward", "at": [0.13], "radius": 4.0, "strength": 1.0,
+                                       "direction": [0.0, 1.0, 0.0]}]},
+        {"step": "edit-normals", "options": {**edit, **({instance: "a"} if instance else {})}, "via": "cli"},
+        {"step": "transfer-normals", "options": {"proxy": "smoothed:5"}},
+        {"step": "bake-outline-normals", "options": {"preset": "unity-uv"}},
+        {"step": "embed-ramp", "options": {"material": "0"}},
+        {"step": "save", "name": f"{Path(name).stem}.gltf", "reload": True},
+        {"step": "edit-normals", "options": {**edit, **({instance: "a"} if instance else {})}},
+        {"step": "bake-outline-normals", "options": {"preset": "tangent", "overwrite": True}},
+        {"step": "remove-bake"},
+        {"step": "save", "name": "a.glb", "reload": True},
+    ]
+
+
+@pytest.mark.parametrize("model", corpus_params())
+def test_every_model_survives_a_full_session(model, tmp_path):
+    """Every corpus model through one of each action kind, with every check of the hunt (the random hunt
+    reaches only some models per run)."""
+    session = run_actions(model, tmp_path / "session", full_session(model.name), in_folder=True)
+    assert not session.problems, "\n".join([*map(str, session.outcomes), *session.problems])
