@@ -1,4 +1,4 @@
-"""Normal and mask painting: a session over the default scene in world space, stroke files, and the pyvista window.
+"""Normal and mask painting: a session over the default scene in world space, the brush kernels and stroke files.
 
 Session (:class:`PaintSession`)
     Every triangle primitive the default scene draws is placed in world space (node transforms; skinned meshes in
@@ -21,6 +21,9 @@ Brushes (one *dab* = the brush applied once at a world point)
     * ``flatten``: turn toward the ``w``-weighted average normal under the brush.
     * ``reset``: turn back toward the normals the session started from.
     * ``mask``: ``v <- (1 - w) v + w value`` in a mask channel (:func:`parse_channel`).
+
+    Where no row is within the radius (a dab inside a face larger than the brush), the corners of the triangle
+    nearest the point (within the radius) get ``w = strength * b``, ``b`` the point's barycentric coordinates.
 
     A *stroke* is one brush setting applied at one or more points in order (a mouse drag); undo and redo work on
     whole strokes and restore bit-identical arrays.
@@ -48,7 +51,8 @@ Writing (:meth:`PaintSession.write`)
     attribute starts at 1. The step is recorded as ``paint`` in ``asset.extras.toonprep`` (stroke and dab counts
     accumulate over sessions on one file).
 
-The window (:class:`PaintViewer`) imports pyvista; everything else needs numpy and scipy only.
+No UI here: this module needs numpy and scipy only. The window is :mod:`toonprep.paint.window` (ray picking and dab
+spacing in :mod:`toonprep.paint.pick`).
 """
 
 from __future__ import annotations
