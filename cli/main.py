@@ -89,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     ui = UI(quiet=args.quiet, verbose=args.verbose, json_mode=args.json)
+    _say_when_compiling(ui)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -137,6 +138,14 @@ def _internal_error(err: BaseException) -> int:
         file=sys.stderr,
     )
     return 1
+
+
+def _say_when_compiling(ui: UI) -> None:
+    """One line on stderr when numba compiles kernels (the first run after installing: seconds), unless quiet."""
+    from toonprep.geometry.lazy_jit import on_compile
+
+    message = "toonprep: compiling numeric kernels for first use (once: later runs load them from the cache)"
+    on_compile(None if ui.quiet else lambda: print(message, file=sys.stderr, flush=True))
 
 
 def _jsonable(value: object) -> object:

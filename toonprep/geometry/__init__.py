@@ -1,9 +1,6 @@
 """Pure numpy kernels on arrays: no file formats, no glTF.
 
-Importing the package first points numba's cache for these kernels at the user's cache folder
-(:mod:`toonprep.geometry.jit_cache`), before any kernel module is compiled.
+The numba kernels are decorated through :mod:`toonprep.geometry.lazy_jit`: importing this package or a kernel module
+imports no numba. The first kernel call starts it, after pointing numba's cache at the user's cache folder
+(:mod:`toonprep.geometry.jit_cache`).
 """
-
-from toonprep.geometry import jit_cache as _jit_cache
-
-_jit_cache.install()

@@ -25,9 +25,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from toonprep.errors import ToonprepError, require
+from toonprep.geometry.lazy_jit import njit
 
 
 def as_vectors(name: str, array: np.ndarray) -> np.ndarray:

@@ -26,9 +26,10 @@ from functools import cached_property
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from toonprep.errors import ToonprepError, require
+from toonprep.geometry.lazy_jit import njit
 from toonprep.geometry.proxies import as_vectors
 from toonprep.geometry.weld import _as_triangles
 

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from toonprep.errors import require
+from toonprep.geometry.lazy_jit import njit
 from toonprep.geometry.normals import vertex_normals
 from toonprep.gltf import Primitive
 from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
