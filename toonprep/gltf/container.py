@@ -84,16 +84,20 @@ def dump_json(document: dict[str, Any], indent: int | None = None) -> bytes:
     return json.dumps(document, ensure_ascii=False, separators=separators, indent=indent).encode("utf-8")
 
 
-def build_glb(document: dict[str, Any], binary: bytes | None) -> bytes:
-    """Assemble a GLB: JSON chunk padded with spaces, BIN chunk padded with zeros, both to 4 bytes."""
+def build_glb(document: dict[str, Any], binary: bytes | list[bytes] | None) -> bytes:
+    """Assemble a GLB: JSON chunk padded with spaces, BIN chunk padded with zeros, both to 4 bytes.
+
+    ``binary`` may be a list of byte strings, the BIN chunk's parts in order: the file is then assembled with a
+    single copy of the data, without joining the parts first."""
     text = dump_json(document)
     text += b" " * (-len(text) % 4)
     parts = [struct.pack("<II", len(text), CHUNK_JSON), text]
     if binary is not None:
-        padded = bytes(binary) + b"\0" * (-len(binary) % 4)
-        parts += [struct.pack("<II", len(padded), CHUNK_BIN), padded]
-    body = b"".join(parts)
-    return struct.pack("<4sII", GLB_MAGIC, 2, 12 + len(body)) + body
+        chunks = binary if isinstance(binary, list) else [binary]
+        size = sum(len(chunk) for chunk in chunks)
+        parts += [struct.pack("<II", size + -size % 4, CHUNK_BIN), *chunks, b"\0" * (-size % 4)]
+    length = 12 + sum(len(part) for part in parts)
+    return b"".join([struct.pack("<4sII", GLB_MAGIC, 2, length), *parts])
 
 
 def decode_data_uri(uri: str) -> tuple[bytes, str | None]:

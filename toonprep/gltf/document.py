@@ -552,12 +552,13 @@ class Document:
     def to_glb(self) -> bytes:
         """The document as GLB bytes (what :meth:`save` writes for a .glb path)."""
         self.collect_garbage()
-        gltf, buffers, _ = self._layout(binary_container=True)
+        gltf, buffers, _ = self._layout(binary_container=True, joined=False)
         return container.build_glb(gltf, buffers[0] if gltf.get("buffers") else None)
 
-    def _layout(self, binary_container: bool) -> tuple[dict[str, Any], list[bytes], int | None]:
+    def _layout(self, binary_container: bool, joined: bool = True) -> tuple[dict[str, Any], list[Any], int | None]:
         """The JSON to write and each of its buffers' bytes, owned views placed; returns (json, buffers, the
-        index of the buffer holding the owned views or None).
+        index of the buffer holding the owned views or None). ``joined=False`` leaves that buffer as the list of
+        its parts, for :func:`~toonprep.gltf.container.build_glb` to copy once.
 
         GLB: buffers merged into buffer 0 (the BIN chunk) when any has a URI, then images with a URI embedded, then
         the owned views appended. .gltf: owned views go in a buffer of their own, so original buffers keep their
@@ -586,15 +587,18 @@ class Document:
         gltf["buffers"] = buffer_json
         views = gltf["bufferViews"]
         declared = buffer_json[host]["byteLength"]
-        buffers[host], buffer_json[host]["byteLength"] = self._append_owned(buffers[host], host, views, shift)
+        chunks, buffer_json[host]["byteLength"] = self._append_owned(buffers[host], host, views, shift)
+        buffers[host] = b"".join(chunks) if joined else chunks
         first = views[min(self._owned) + shift]
         if declared != first.get("byteOffset", 0):  # e.g. 118342 before padding: say so, so a lift restores it
             first["extras"] = {OWNED: {HOST_LENGTH: declared}}
         return gltf, buffers, host
 
-    def _append_owned(self, data: bytes, host: int, views: list[dict[str, Any]], shift: int) -> tuple[bytes, int]:
-        """``data`` followed by every owned view (4-byte aligned); owned view i is ``views[i + shift]``, placed in
-        buffer ``host``."""
+    def _append_owned(
+        self, data: bytes, host: int, views: list[dict[str, Any]], shift: int
+    ) -> tuple[list[bytes], int]:
+        """The parts of ``data`` followed by every owned view (4-byte aligned), and their length; owned view i is
+        ``views[i + shift]``, placed in buffer ``host``."""
         chunks = [data]
         end = len(data)
         for index in sorted(self._owned):
@@ -605,7 +609,7 @@ class Document:
             views[index + shift] = _placed_view(views[index + shift], host, end, len(owned))
             chunks.append(owned)
             end += len(owned)
-        return b"".join(chunks), end
+        return chunks, end
 
     def _embed_images(self, gltf: dict[str, Any], buffers: list[bytes]) -> int:
         """For a GLB: images with a URI become buffer views, their bytes at the end of buffer 0 (before owned data),

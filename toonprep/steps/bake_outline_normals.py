@@ -683,19 +683,19 @@ def _bake_set(
     base = [prim.positions for prim in prims]
     triangles, start = [], 0
     for prim, matrix in zip(prims, matrices, strict=True):
-        tri = prim.triangles + start
+        tri = prim.triangles + start if start else prim.triangles
         if matrix is not None and np.linalg.det(matrix[:3, :3]) < 0:
             tri = tri[:, [0, 2, 1]]  # a mirroring node flips the front faces (glTF 3.7.4)
         triangles.append(tri)
         start += prim.vertex_count
-    all_triangles = np.concatenate(triangles)
+    all_triangles = _joined(triangles)
     fallback = None
     if any(n is not None for n in normals):
-        fallback = np.concatenate([
+        fallback = _joined([
             _to_world_normals(n if n is not None else np.zeros((len(p), 3)), m)
             for n, p, m in zip(normals, base, matrices, strict=True)
         ])
-    points = np.concatenate([_to_world_points(p, m) for p, m in zip(base, matrices, strict=True)])
+    points = _joined([_to_world_points(p, m) for p, m in zip(base, matrices, strict=True)])
     groups, _ = weld_positions(points, options.weld_tolerance, all_triangles if options.weld_tolerance > 0 else None)
     world = outline_normals(points, all_triangles, groups, options.weighting, fallback)
     offsets = np.cumsum([0] + [p.vertex_count for p in prims])
@@ -730,6 +730,11 @@ def _bake_set(
         count = int(np.count_nonzero(np.bincount(groups[part])))
         out.append((k, (_to_object_normals(world[part], matrix), morphed[k], count, factors[k])))
     return out
+
+
+def _joined(arrays: list[np.ndarray]) -> np.ndarray:
+    """``np.concatenate(arrays)`` without copying a lone array (one primitive per mesh, the common case)."""
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
 
 
 def _to_world_points(points: np.ndarray, matrix: np.ndarray | None) -> np.ndarray:
@@ -901,7 +906,7 @@ def _set(prim: Primitive, plan: Plan, code: np.ndarray) -> None:
     elif code.dtype == np.uint16:
         prim.set_attribute(plan.channel, code, component_type=UNSIGNED_SHORT, normalized=True)
     else:
-        prim.set_attribute(plan.channel, code.astype(np.float32))
+        prim.set_attribute(plan.channel, code.astype(np.float32, copy=False))
 
 
 def _report_row(job: _Job, outline: np.ndarray, groups: int, deltas: int, normal_deltas: int) -> dict[str, Any]:
