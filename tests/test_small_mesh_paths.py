@@ -3,6 +3,10 @@ same bits as the kernels', on every corpus primitive and on the cases that exerc
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from conftest import corpus_params
@@ -145,11 +149,30 @@ print(started.index(True), len(started))
 def test_numpy_budget_then_kernels():
     """Repeated small calls (one per morph target) take the numpy paths until SMALL work is spent, then the
     kernels; every call gives the same bits."""
-    import subprocess
-    import sys
-
     done = subprocess.run([sys.executable, "-c", BUDGET], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     first_kernel, calls = map(int, done.stdout.split())
     assert first_kernel == SMALL // 9000  # 9000 work per call: the call that would overrun the budget
     assert first_kernel < calls
+
+
+def test_small_bake_never_starts_numba(tmp_path):
+    """The whole command on a small asset neither imports numba nor scipy (the start-up the numpy paths avoid)."""
+    from toonprep.demo import demo_document
+
+    source = tmp_path / "robot.glb"
+    demo_document().save(source)
+    code = (
+        "import sys\n"
+        "from toonprep_cli.main import main\n"
+        f"assert main(['bake-outline-normals', {str(source)!r}, '-o', {str(tmp_path / 'out.glb')!r}, '-q']) == 0\n"
+        "assert main(['inspect', sys.argv[1]]) == 0\n"
+        "heavy = [m for m in ('numba', 'scipy', 'llvmlite', 'trimesh') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+    )
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    run = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out.glb")], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert not (tmp_path / "cache").exists()
