@@ -205,7 +205,11 @@ def test_a_killed_pool_worker_is_replaced_and_its_asset_redone(slow_batch, tmp_p
     assert wait_for_outputs(out, 1, process) >= 1 and process.poll() is None
     workers = [pid for pid in _children(process.pid) if b"resource_tracker" not in _cmdline(pid)]
     assert workers, "no pool worker found"
-    os.kill(workers[0], signal.SIGKILL)
+    deadline = time.monotonic() + 30
+    while not (running := [pid for pid in workers if _state(pid) == "R"]):  # busy with an asset, not waiting
+        assert process.poll() is None and time.monotonic() < deadline, "no pool worker was seen running"
+        time.sleep(0.002)
+    os.kill(running[0], signal.SIGKILL)
     stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
     summary = json.loads(stdout)
@@ -215,6 +219,14 @@ def test_a_killed_pool_worker_is_replaced_and_its_asset_redone(slow_batch, tmp_p
 
 def _children(pid: int) -> list[int]:
     return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+
+def _state(pid: int) -> str:
+    """The process state letter from /proc (R running, S sleeping, ...); "" once it is gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return ""
 
 
 def _cmdline(pid: int) -> bytes:

@@ -34,6 +34,8 @@ def test_report_page_shows_every_asset_and_filters(tmp_path, capsys, renderer):
     first = json.loads((report / "report.json").read_text())
     robot_picture = next(f["picture"] for f in first["files"] if f["input"].endswith("robot.glb"))
     picture_time = os.stat(robot_picture).st_mtime_ns
+    lost = next(f["picture"] for f in first["files"] if f["input"].endswith("a00.glb"))
+    os.unlink(lost)  # a cached asset without its picture: only the picture is made again
 
     (assets / "a01.glb").write_bytes((assets / "a01.glb").read_bytes() + b"    ")  # changed
     write_assets(tmp_path / "more", 3)
@@ -47,6 +49,8 @@ def test_report_page_shows_every_asset_and_filters(tmp_path, capsys, renderer):
     assert summary["pictures"] == "4 rendered"
     robot = next(f for f in summary["files"] if f["input"].endswith("robot.glb"))
     assert robot["picture"] == robot_picture and os.stat(robot_picture).st_mtime_ns == picture_time  # reused
+    a00 = next(f for f in summary["files"] if f["input"].endswith("a00.glb"))
+    assert a00["status"] == "cached" and a00["picture"] == lost and os.path.isfile(lost)
     assert robot["changes"][0] == "bake-outline-normals: 3 primitives, 1089 vertices, 950 changed"
     if validator.available():
         assert all(f["validator"]["errors"] == 0 for f in summary["files"] if f["status"] != "failed")

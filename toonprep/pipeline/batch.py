@@ -132,10 +132,11 @@ def _picture_fields(result: dict[str, Any]) -> dict[str, Any]:
 
 def _sweep_temporaries(targets: list[Path]) -> None:
     """Remove what a killed writer left beside these outputs: ``.NAME.*.tmp`` temporary files and ``.NAME.*.old``
-    backups (the names :mod:`toonprep.gltf.atomic` uses)."""
+    backups (the names :mod:`toonprep.gltf.atomic` uses), for the output and the files named after its stem (a
+    .gltf's ``STEM.bin``)."""
     folders: dict[Path, set[str]] = {}
     for target in targets:
-        folders.setdefault(target.parent, set()).add(target.name)
+        folders.setdefault(target.parent, set()).add(target.stem)
     for folder, names in folders.items():
         try:
             leftovers = [p for pattern in (".*.tmp", ".*.old") for p in folder.glob(pattern)
