@@ -117,7 +117,7 @@ table{border-collapse:collapse;width:100%;background:#fff} td,th{border-bottom:1
 text-align:left;vertical-align:top} th{background:#eee}
 .status{font-weight:600;padding:.1em .5em;border-radius:3px;color:#fff}
 .s-new{background:#2a7ab0}.s-changed{background:#b07a2a}.s-cached{background:#777}.s-failed{background:#b02a2a}
-.error{color:#b02a2a;font-family:monospace} .muted{color:#888} ul{margin:0;padding-left:1.1em}
+.error{color:#b02a2a;font-family:monospace} .muted{color:#888;overflow-wrap:anywhere} ul{margin:0;padding-left:1.1em}
 img{display:block;max-width:360px} figure{margin:0} figcaption{color:#888;font-size:.85em}
 .valid{color:#2a8a2a} .invalid{color:#b02a2a}
 """
@@ -150,8 +150,8 @@ def render_html(data: dict[str, Any], folder: Path) -> str:
 outline channel, one camera): {e(data["pictures"])}</p>
 <p class="meta" id="validator-note">Khronos glTF-Validator: {e(str(data["validator"]))}</p>
 <div class="filters">{"".join(buttons)}</div>
-<table><thead><tr><th>status</th><th>asset</th><th>what the steps changed</th><th>validator</th>
-<th>before | after</th></tr></thead>
+<table><thead><tr><th>status</th><th>before | after</th><th>asset</th><th>what the steps changed</th>
+<th>validator</th></tr></thead>
 <tbody>
 {"".join(rows)}
 </tbody></table>
@@ -200,4 +200,4 @@ def _row(result: dict[str, Any], folder: Path) -> str:
     else:
         picture = f'<span class="muted">{e(result.get("picture_error", "no picture"))}</span>'
     return (f'<tr class="asset" data-status="{status}"><td><span class="status s-{status}">{status}</span></td>'
-            f"<td>{asset}</td><td>{changes}</td><td>{valid}</td><td>{picture}</td></tr>\n")
+            f"<td>{picture}</td><td>{asset}</td><td>{changes}</td><td>{valid}</td></tr>\n")
