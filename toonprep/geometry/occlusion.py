@@ -22,9 +22,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from toonprep.errors import require
+from toonprep.geometry.lazy_jit import njit
 from toonprep.geometry.proxies import as_vectors
 from toonprep.geometry.tangents import basis_tangents
 from toonprep.geometry.transfer import _open3d
