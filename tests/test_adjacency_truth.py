@@ -117,12 +117,13 @@ def sliver_strip() -> tuple[np.ndarray, np.ndarray]:
     return positions, triangles
 
 
+@pytest.mark.parametrize("tolerance", [0.0, 1e-3])  # above 0 too: bit-identical positions are never split
 @pytest.mark.parametrize("border", ["opposite", "repeat"])
-def test_sliver_between_two_faces_keeps_their_adjacency(tmp_path, border):
+def test_sliver_between_two_faces_keeps_their_adjacency(tmp_path, border, tolerance):
     positions, triangles = sliver_strip()
     doc = new_document()
     add_mesh(doc, "strip", {"POSITION": positions}, triangles)
-    report = build_adjacency.apply(doc, build_adjacency.Options(border=border))
+    report = build_adjacency.apply(doc, build_adjacency.Options(border=border, weld_tolerance=tolerance))
     doc.save(tmp_path / "strip.glb")
     saved = load(tmp_path / "strip.glb")
     adjacency = adjacency_of(saved, saved.primitives()[0])

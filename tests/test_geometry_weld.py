@@ -183,6 +183,15 @@ def test_tolerance_weld_keeps_corners_of_a_small_triangle_apart():
     assert group[1] == group[3]
 
 
+def test_tolerance_weld_never_splits_a_bit_identical_position():
+    # A sliver (0, 1, 2) with corners 0 and 1 on one position: the tolerance weld keeps them one group too.
+    points = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0], [1e-4, 0, 0]], dtype=np.float32)
+    triangles = np.array([[0, 1, 2], [1, 3, 2]])
+    group = weld_positions(points, 1e-3, triangles)[0]
+    assert group[0] == group[1] and group[2] != group[0]
+    assert group[3] != group[1]  # 3 is within the tolerance of 1, but they are two corners of triangle 1
+
+
 def test_repeated_index_triangles_are_ignored_by_the_constraint():
     points = np.array([[0, 0, 0], [1e-5, 0, 0], [1, 0, 0]], dtype=np.float32)
     np.testing.assert_array_equal(weld_positions(points, 1e-3, triangles=np.array([[0, 0, 2]]))[0], [0, 0, 1])

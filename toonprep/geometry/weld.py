@@ -32,17 +32,17 @@ def weld_positions(
       transitive (connected components of the "within D" graph), so a group may be wider than D along a chain of
       close points. Pairs come from a KD-tree, so there is no grid and no split at cell borders.
 
-    ``triangles`` ``(m, 3)`` integer applies only to ``tolerance > 0``: two *different* corners of one triangle then
-    never end up in the same group (a triangle that repeats an index is ignored for this rule), so a weld never
-    collapses a small triangle. Candidate welds are taken one at a time, pairs in order of increasing distance, ties
-    by ``(i, j)``, and a weld is refused when the two groups together would hold two corners of one triangle. So every
-    group is connected by accepted welds, and two vertices within the tolerance that stay apart were kept apart by
-    that rule. Without conflicts the result equals the unconstrained weld.
+    Bit-identical positions are always one group, at any tolerance, also when two corners of a zero-area sliver
+    triangle share one: splitting such a position would cut every edge through it (adjacency, feature edges and
+    brushes would see a false border); kernels that need it treat the sliver itself as degenerate instead.
 
-    At ``tolerance == 0`` the weld is always the plain exact weld and ``triangles`` is only checked: bit-identical
-    positions are one position, also when two corners of a zero-area sliver triangle share it. Splitting such a
-    position would cut every edge through it (adjacency, feature edges and brushes see a false border); kernels
-    that need it treat the sliver itself as degenerate instead.
+    ``triangles`` ``(m, 3)`` integer applies only to ``tolerance > 0``, where it stops a weld from collapsing a small
+    triangle: two *distinct* positions that are corners of one triangle never end up in the same group. The
+    tolerance weld runs on the exact groups: candidate welds between them are taken one at a time, in order of
+    increasing distance, ties by ``(i, j)`` (group ids), and a weld is refused when the two groups together would
+    hold two corners of one triangle at distinct positions. So every group is connected by accepted welds, and two
+    positions within the tolerance that stay apart were kept apart by that rule. Without conflicts the result equals
+    the unconstrained weld. At ``tolerance == 0`` ``triangles`` is only checked.
     """
     points = _as_points(positions)
     tolerance = float(tolerance)
@@ -52,25 +52,27 @@ def weld_positions(
     if n == 0:
         return np.zeros(0, dtype=np.int64), 0
 
+    exact, g = exact_row_groups(points)
     if tolerance == 0.0:
-        return exact_row_groups(points)
+        return exact, g
 
     from scipy.spatial import cKDTree
 
-    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray").astype(np.int64, copy=False)
+    first = np.full(g, n, dtype=np.int64)  # the first vertex of each exact group: its position
+    np.minimum.at(first, exact, np.arange(n, dtype=np.int64))
+    where = points[first]
+    pairs = cKDTree(where).query_pairs(tolerance, output_type="ndarray").astype(np.int64, copy=False)
     edge_a, edge_b = pairs[:, 0], pairs[:, 1]
-    if tri is not None:
-        d2 = np.square(points[edge_a].astype(np.float64) - points[edge_b]).sum(axis=1)
-        order = np.lexsort((edge_b, edge_a, d2))
-        edge_a, edge_b = edge_a[order], edge_b[order]
-
     if tri is None:
-        root = _union_edges(n, edge_a, edge_b, np.zeros((0, 3), np.int64), np.zeros(n + 1, np.int64),
+        root = _union_edges(g, edge_a, edge_b, np.zeros((0, 3), np.int64), np.zeros(g + 1, np.int64),
                             np.zeros(0, np.int64), False)
     else:
-        offsets, corner_triangle = _vertex_triangles(tri, n)
-        root = _union_edges(n, edge_a, edge_b, tri.astype(np.int64), offsets, corner_triangle, True)
-    return _first_occurrence_labels(root)
+        d2 = np.square(where[edge_a].astype(np.float64) - where[edge_b]).sum(axis=1)
+        order = np.lexsort((edge_b, edge_a, d2))
+        corners = exact[tri]  # triangles over exact groups; a sliver repeats a group, which the rule allows
+        offsets, corner_triangle = _vertex_triangles(corners, g)
+        root = _union_edges(g, edge_a[order], edge_b[order], corners, offsets, corner_triangle, True)
+    return _first_occurrence_labels(root[exact])
 
 
 def exact_row_groups(rows: np.ndarray) -> tuple[np.ndarray, int]:
