@@ -9,8 +9,10 @@ An *action* is a plain dict (JSON-ready, so a failing sequence prints and pastes
 * ``{"step": "paint", "strokes": [...]}``: a stroke file replayed headless through :class:`PaintSession`; each
   stroke names its points by ``at`` (fractions in [0, 1) of the session's rows, so the same action paints the same
   vertices on every replay) and its radius by ``radius`` (multiples of the session's default radius);
-* ``{"step": "save", "name": "a.gltf", "reload": bool}``: save into the session's output folder, then optionally
-  load that file back and go on from it.
+* ``{"step": "remove-bake"}``: :func:`toonprep.steps.bake_outline_normals.remove`;
+* ``{"step": "save", "name": "a.gltf", "reload": bool}``: save into the session's output folder (with
+  ``in_folder``, the folder holding a copy of the input, so a name may be the input's own), then optionally load
+  that file back and go on from it.
 
 :class:`Session` applies actions to one input and, after each, saves a snapshot (.glb) and checks, with the
 independent reader of :mod:`hunt_oracle`:
@@ -27,7 +29,7 @@ independent reader of :mod:`hunt_oracle`:
 5. a channel a bake replaced (input data with overwrite, a painted mask, a neutral set it reused) is back as it
    was when the bake moves to another target or is removed;
 6. a save writes what the document holds, a .glb output holds every byte (no external file), and no save changes
-   a file an earlier output in the folder still needs;
+   a file an earlier output in the folder (or the input, until a save replaces it) still needs;
 7. the same step with the same options twice in a row changes nothing the second time (bytes, or content when
    one ran through the command line and one through the API);
 8. (at :meth:`finish`) the Khronos validator reports nothing new for any snapshot or output, and replaying the
@@ -589,4 +591,4 @@ def run_actions(source: Path, workdir: Path, actions: list[dict[str, Any]], vali
     return session
 
 
-__all__ = ["Session", "apply_action", "run_actions", "edit_instance_field", "np"]
+__all__ = ["Session", "apply_action", "cli_arguments", "edit_instance_field", "run_actions"]
