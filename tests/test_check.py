@@ -195,3 +195,29 @@ def test_edges_and_ramp_checked(models_dir, tmp_path):
     lines = [f["line"] for f in check_document(doc)["findings"]]
     assert lines == ["file: the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone",
                      "material 'Default-effect': the ramp texture (embed-ramp, extras.toonprep.ramp) is gone"]
+
+
+def test_a_next_free_bake_is_checked_where_it_went(models_dir, tmp_path):
+    """next_free moved the outline normals from COLOR_0 (real colours) to COLOR_1: check reads COLOR_1, also
+    through the example pipeline; and the bake's report names COLOR_1."""
+    bake = {"name": "bake-outline-normals", "target": "color:0", "next_free": True}
+    path = _bake(models_dir, tmp_path, [bake], "BoxVertexColors.glb")
+    assert list(load(path).json["meshes"][0]["primitives"][0]["extras"]["toonprep"]["outline_normals"]["channels"])[
+        -1] == "COLOR_1"
+    report = check_document(load(path), load(path))
+    assert report["ok"], report["findings"]
+    assert report["compared"][0]["vertices"] > 0 and report["compared"][0]["max_angle_deg"] == 0.0
+    result = subprocess.run(CLI + ["bake-outline-normals", str(models_dir / "BoxVertexColors.glb"), "--target",
+                                   "color:0", "--next-free", "--json", "-o", str(tmp_path / "cli.glb")],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["channel"] == "COLOR_1"
+    assert _check(tmp_path / "cli.glb").returncode == 0
+
+
+def test_against_a_file_without_a_bake_is_refused(models_dir, tmp_path):
+    baked = _bake(models_dir, tmp_path, THREEJS)
+    adjacency_only = _bake(models_dir, tmp_path, [{"name": "build-adjacency"}], name="adjacency.glb")
+    result = _check(baked, "--against", adjacency_only)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "records no bake-outline-normals" in result.stderr

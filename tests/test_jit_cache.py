@@ -13,7 +13,10 @@ import pytest
 import toonprep
 
 PACKAGE_DIR = Path(toonprep.__file__).resolve().parent
-RUN_KERNEL = "import numpy as np; from toonprep.geometry.weld import weld_positions; weld_positions(np.zeros((3, 3)))"
+# One kernel called directly (small inputs of the public functions take numpy paths and compile nothing).
+RUN_KERNEL = (
+    "import numpy as np; from toonprep.geometry.weld import _hash_groups; _hash_groups(np.zeros((3, 3), np.uint64))"
+)
 
 
 def compiled_files(root: Path) -> list[Path]:
@@ -62,9 +65,10 @@ def test_numba_cache_dir_is_honoured(tmp_path):
 def test_other_packages_keep_numbas_default(tmp_path):
     module = tmp_path / "other_kernel.py"
     module.write_text("from numba import njit\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n")
-    code = "import toonprep.geometry, other_kernel; assert other_kernel.twice(2) == 4"
+    code = RUN_KERNEL + "; import other_kernel; assert other_kernel.twice(2) == 4"
     env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "xdg"), "PYTHONPATH": str(tmp_path)}
     env.pop("NUMBA_CACHE_DIR", None)
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300, cwd=tmp_path)
     assert compiled_files(tmp_path / "__pycache__"), "numba's in-tree default should apply to other packages"
-    assert not compiled_files(tmp_path / "xdg")
+    assert not [p for p in compiled_files(tmp_path / "xdg") if p.name.startswith("other_kernel")]
+    assert any(p.name.startswith("weld._hash_groups") for p in compiled_files(tmp_path / "xdg"))

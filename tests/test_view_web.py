@@ -274,3 +274,22 @@ def test_external_files_and_compression_need_nothing_in_the_page(tmp_path, name)
     assert result.results["status"].startswith(f"{Path(name).name}: {meshes} mesh(es)"), result.results["status"]
     image = browser.load_png(result.screenshots["model.png"])
     assert np.mean(np.any(image != 255, axis=-1)) > 0.02
+
+
+def test_exported_folder_gets_the_usual_permissions(tmp_path):
+    """A web server running as another user must be able to read the site (mkdtemp alone gives 0700)."""
+    import os
+
+    from toonprep.web.server import export
+
+    umask = os.umask(0o022)
+    try:
+        export({"index.html": lambda: b"<html></html>"}, tmp_path / "new")
+        (tmp_path / "mine").mkdir(mode=0o750)
+        (tmp_path / "mine").chmod(0o750)
+        export({"index.html": lambda: b"<html></html>"}, tmp_path / "mine")
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "new").stat().st_mode & 0o777 == 0o755
+    assert (tmp_path / "mine").stat().st_mode & 0o777 == 0o750
+    assert (tmp_path / "new" / "index.html").stat().st_mode & 0o777 == 0o644

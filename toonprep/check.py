@@ -94,6 +94,9 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
     compared = None
     if against is not None:
         plans = [_plan(s) for s in (against.recorded_steps() or steps) if s.get("name") == "bake-outline-normals"]
+        if not plans:
+            raise ToonprepError("the --against file records no bake-outline-normals: there are no outline normals "
+                                "to compare (give the file bake-outline-normals wrote)")
         compared = [_compare(doc, against, plan, tolerance, findings) for plan in plans]
     return {
         "file": str(doc.source) if doc.source else None,
@@ -125,6 +128,19 @@ def _find(prim: Primitive, channel: str) -> str | None:
     return next((name for name in prim.attributes if name.upper() == channel.upper()), None)
 
 
+def _channel_of(prim: Primitive, plan: Any) -> str:
+    """The channel the bake wrote in this primitive: its record's last channel (``next_free`` may have moved it from
+    the requested one), else the requested one (a tool dropped the extras)."""
+    from .steps.bake_outline_normals import RECORD
+
+    extras = prim.json.get("extras")
+    record = extras.get("toonprep", {}).get(RECORD) if isinstance(extras, dict) else None
+    channels = record.get("channels") if isinstance(record, dict) else None
+    if isinstance(channels, list) and channels and isinstance(channels[-1], str):
+        return channels[-1]
+    return plan.channel
+
+
 def decode_directions(values: np.ndarray, plan: Any) -> np.ndarray:
     """The outline normals a channel's decoded accessor values stand for, (n, 3), in the channel's space (not
     normalized, except octahedral codes, which always decode to unit vectors)."""
@@ -139,12 +155,13 @@ def decode_directions(values: np.ndarray, plan: Any) -> np.ndarray:
 
 def _check_outline(prim: Primitive, plan: Any, later_edit: str | None, findings: list[Finding],
                    notes: list[str]) -> None:
-    name = _find(prim, plan.channel)
+    channel = _channel_of(prim, plan)
+    name = _find(prim, channel)
     if name is None:
-        findings.append(Finding("loss", prim.label, f"{plan.channel} (bake-outline-normals' outline normals) is gone"))
+        findings.append(Finding("loss", prim.label, f"{channel} (bake-outline-normals' outline normals) is gone"))
         return
-    if name != plan.channel:
-        notes.append(f"{prim.label}: {plan.channel} re-found as {name}")
+    if name != channel:
+        notes.append(f"{prim.label}: {channel} re-found as {name}")
     values = prim.attribute(name).astype(np.float64).reshape(prim.vertex_count, -1)
     if plan.target == "uv" and plan.encoding == "octahedral" and np.abs(values[:, :2]).max(initial=0) > 1 + 1e-4:
         findings.append(Finding("loss", prim.label, f"{name} holds values outside the octahedral square [-1, 1] "
@@ -245,7 +262,7 @@ def _world_channel(doc: Document, plan: Any) -> tuple[np.ndarray, np.ndarray, li
     for prim in doc.primitives():
         if "POSITION" not in prim.attributes or not prim.vertex_count:
             continue
-        name = _find(prim, plan.channel)
+        name = _find(prim, _channel_of(prim, plan))
         if name is None:
             missing.append(prim.label)
             continue

@@ -155,7 +155,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
             ui.info(f"{row['label']}: {note}")
     totals = report["totals"]
     ui.info(
-        f"outline normals in {report['channel']} ({report['space']} space, {report['encoding']}) for "
+        f"outline normals in {', '.join(report['channels'])} ({report['space']} space, {report['encoding']}) for "
         f"{totals['primitives']} primitive(s), {totals['vertices']} vertices, {totals['changed']} changed direction"
     )
     report["output"] = str(save_document(doc, args, ui))

@@ -275,9 +275,11 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     rows = [_store(job, options, *results[i]) for i, job in enumerate(jobs)]
     doc.record_step(NAME, dataclasses.asdict(options))
     changed = sum(row["changed"] for row in rows)
+    written = sorted({row["channel"] for row in rows})
     return {
         "primitives": rows,
-        "channel": plan.channel,
+        "channel": written[0] if len(written) == 1 else plan.channel,  # where next_free put it, when one place
+        "channels": written or [plan.channel],
         "space": plan.space,
         "encoding": plan.encoding,
         "decode": plan.decode,
@@ -814,7 +816,7 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
         if np.abs(delta).max() > 0:
             prim.set_target_attribute(t, plan.channel, delta.astype(np.float32))
             deltas += 1
-    if len(entries) > 1:
+    if any(key.startswith(_ORIGINAL) for key in entries):
         job.notes.append(f"{plan.channel}'s previous data is kept in the file (restored when the bake is redone "
                          f"elsewhere or removed)")
     entries[RECORD] = {"channels": written, "space": plan.space, "encoding": plan.encoding, "scope": options.scope}

@@ -175,8 +175,13 @@ def export(files: dict[str, Callable[[], bytes]], folder: Path) -> list[Path]:
             target = staging / name
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(producer())
-        if folder.exists():
+        if folder.exists():  # an empty folder the user made: keep its mode
+            staging.chmod(folder.stat().st_mode & 0o7777)
             folder.rmdir()
+        else:  # mkdtemp makes 0700 folders; a site is read by web servers running as other users
+            umask = os.umask(0)
+            os.umask(umask)
+            staging.chmod(0o777 & ~umask)
         staging.rename(folder)
     except OSError as err:
         shutil.rmtree(staging, ignore_errors=True)
