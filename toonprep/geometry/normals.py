@@ -128,23 +128,30 @@ def _triangle_cross(points, tri, t):
     return nx, ny, nz, np.sqrt(nx * nx + ny * ny + nz * nz)
 
 
+def _atan_unit_poly(small):
+    """``atan(small)`` for ``small`` in [0, 1], a scalar or an array: ``small * P(small^2)``, max error 2.8e-10 rad
+    (least-squares Chebyshev fit). Estrin's scheme: the terms are independent, so the latency is a third of Horner's
+    (the kernel loop is latency-bound). One expression for the kernel and the numpy path, so both give the same bits.
+    """
+    s = small * small
+    s2 = s * s
+    s4 = s2 * s2
+    q0 = (0.9999999996145259 - 0.3333332366562724 * s) + (0.1999959585418113 - 0.14279048416971454 * s) * s2
+    q1 = (0.11053784753542825 - 0.08796117557912167 * s) + (0.0671011398869363 - 0.044273668249025906 * s) * s2
+    q2 = (0.02220345488350471 - 0.007166164876353808 * s) + 0.0010844927459682852 * s2
+    return small * (q0 + q1 * s4 + q2 * (s4 * s4))
+
+
+_atan_unit = njit(cache=True, inline="always")(_atan_unit_poly)  # the kernels' scalar version
+
+
 @njit(cache=True, inline="always")
 def _corner_angle(sine, cosine):
     """``atan2(sine, cosine)`` for ``sine > 0`` (both scaled alike), in [0, pi], error below 1e-9 rad.
 
     A polynomial instead of ``np.arctan2``, which is 3 times slower and dominated angle-weighted normals."""
     c = abs(cosine)
-    small = min(sine, c) / max(sine, c)
-    s = small * small
-    # atan(r) = r * P(r^2) on [0, 1], max error 2.8e-10 rad (least-squares Chebyshev fit). Estrin's scheme: the
-    # terms are independent, so the latency is a third of Horner's (this loop is latency-bound).
-    s2 = s * s
-    s4 = s2 * s2
-    q0 = (0.9999999996145259 - 0.3333332366562724 * s) + (0.1999959585418113 - 0.14279048416971454 * s) * s2
-    q1 = (0.11053784753542825 - 0.08796117557912167 * s) + (0.0671011398869363 - 0.044273668249025906 * s) * s2
-    q2 = (0.02220345488350471 - 0.007166164876353808 * s) + 0.0010844927459682852 * s2
-    p = q0 + q1 * s4 + q2 * (s4 * s4)
-    angle = small * p
+    angle = _atan_unit(min(sine, c) / max(sine, c))
     angle = 0.5 * np.pi - angle if sine > c else angle
     return np.pi - angle if cosine < 0.0 else angle
 
@@ -260,15 +267,7 @@ def _face_normals_numpy(points, tri):
 def _corner_angle_numpy(sine, cosine):
     """:func:`_corner_angle` on arrays."""
     c = np.abs(cosine)
-    small = np.minimum(sine, c) / np.maximum(sine, c)
-    s = small * small
-    s2 = s * s
-    s4 = s2 * s2
-    q0 = (0.9999999996145259 - 0.3333332366562724 * s) + (0.1999959585418113 - 0.14279048416971454 * s) * s2
-    q1 = (0.11053784753542825 - 0.08796117557912167 * s) + (0.0671011398869363 - 0.044273668249025906 * s) * s2
-    q2 = (0.02220345488350471 - 0.007166164876353808 * s) + 0.0010844927459682852 * s2
-    p = q0 + q1 * s4 + q2 * (s4 * s4)
-    angle = small * p
+    angle = _atan_unit_poly(np.minimum(sine, c) / np.maximum(sine, c))
     angle = np.where(sine > c, 0.5 * np.pi - angle, angle)
     return np.where(cosine < 0.0, np.pi - angle, angle)
 
