@@ -215,9 +215,9 @@ def test_a_next_free_bake_is_checked_where_it_went(models_dir, tmp_path):
     assert _check(tmp_path / "cli.glb").returncode == 0
 
 
-def test_against_a_file_without_a_bake_is_refused(models_dir, tmp_path):
+def test_against_a_file_without_a_bake_says_nothing_was_compared(models_dir, tmp_path):
     baked = _bake(models_dir, tmp_path, THREEJS)
     adjacency_only = _bake(models_dir, tmp_path, [{"name": "build-adjacency"}], name="adjacency.glb")
     result = _check(baked, "--against", adjacency_only)
-    assert result.returncode == 2 and result.stderr.count("\n") == 1
-    assert "records no bake-outline-normals" in result.stderr
+    assert result.returncode == 0
+    assert "adjacency.glb records no bake-outline-normals: no outline normals were compared" in result.stderr

@@ -94,9 +94,8 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
     compared = None
     if against is not None:
         plans = [_plan(s) for s in (against.recorded_steps() or steps) if s.get("name") == "bake-outline-normals"]
-        if not plans:
-            raise ToonprepError("the --against file records no bake-outline-normals: there are no outline normals "
-                                "to compare (give the file bake-outline-normals wrote)")
+        if not plans:  # its records still serve when a tool dropped this file's; but say nothing was compared
+            notes.append("the --against file records no bake-outline-normals: no outline normals were compared")
         compared = [_compare(doc, against, plan, tolerance, findings) for plan in plans]
     return {
         "file": str(doc.source) if doc.source else None,

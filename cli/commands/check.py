@@ -41,5 +41,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         print(finding["line"], file=sys.stderr if args.json else sys.stdout)
     if report["ok"]:
         ui.info(f"{args.input.name}: every recorded channel survived ({', '.join(report['checked']) or 'no steps'})")
+    if report["compared"] == []:
+        ui.warn(f"{args.against.name} records no bake-outline-normals: no outline normals were compared")
     report["exit_status"] = 0 if report["ok"] else 1
     return report
