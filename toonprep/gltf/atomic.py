@@ -87,14 +87,19 @@ def _make_folder(folder: Path) -> list[Path]:
     return missing
 
 
+def usual_mode(mode: int) -> int:
+    """``mode`` less the process umask: what a plain ``open``/``mkdir`` would give (0o666 files, 0o777 folders)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return mode & ~umask
+
+
 def _write_temp(target: Path, data: bytes) -> str:
     handle, temp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs get the usual permissions
+        os.chmod(temp, usual_mode(0o666))  # mkstemp makes 0600 files; outputs get the usual permissions
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(temp)

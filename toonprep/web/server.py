@@ -29,6 +29,7 @@ from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
 from toonprep.errors import ToonprepError, require
+from toonprep.gltf.atomic import usual_mode
 
 STATIC = Path(__file__).resolve().parent / "static"
 #: The three.js files the page imports (relative to the package root); their own imports are followed.
@@ -179,9 +180,7 @@ def export(files: dict[str, Callable[[], bytes]], folder: Path) -> list[Path]:
             staging.chmod(folder.stat().st_mode & 0o7777)
             folder.rmdir()
         else:  # mkdtemp makes 0700 folders; a site is read by web servers running as other users
-            umask = os.umask(0)
-            os.umask(umask)
-            staging.chmod(0o777 & ~umask)
+            staging.chmod(usual_mode(0o777))
         staging.rename(folder)
     except OSError as err:
         shutil.rmtree(staging, ignore_errors=True)
