@@ -53,12 +53,19 @@ from toonprep.geometry.normals import vertex_normals
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive
 
-# The channel rules of bake-outline-normals, shared rather than repeated.
-from toonprep.steps.bake_outline_normals import _insert, _neutral_set, _painted, _what
-from toonprep.steps.bake_outline_normals import _record as _outline_record
+from toonprep.steps.channel_safety import (
+    MASKS_RECORD,
+    describe_data,
+    insert_key,
+    masks_record,
+    neutral_set,
+    outline_channels,
+    painted_mask,
+    toonprep_entry,
+)
 
 NAME = "bake-masks"
-RECORD = "masks"
+RECORD = MASKS_RECORD
 _ORIGINAL = f"{RECORD}.original."
 SHADOW_OFFSETS = ("ao",)
 OUTLINE_WIDTHS = ("curvature", "thickness", "ao")
@@ -246,22 +253,10 @@ def _normals(prim: Primitive) -> np.ndarray:
     return normals.astype(np.float64)
 
 
-def _record(prim: Primitive) -> dict[str, Any] | None:
-    """``extras.toonprep.masks`` where it is whole (another tool may have damaged it: then it is ignored)."""
-    extras = prim.json.get("extras")
-    owned = extras.get("toonprep") if isinstance(extras, dict) else None
-    entry = owned.get(RECORD) if isinstance(owned, dict) else None
-    accessors = len(prim.doc.json.get("accessors", []))
-    if (isinstance(entry, dict) and isinstance(entry.get("channel"), str) and isinstance(entry.get("components"), str)
-            and isinstance(entry.get("accessor"), int) and 0 <= entry["accessor"] < accessors):
-        return entry
-    return None
-
-
 def _original(prim: Primitive, channel: str) -> dict[str, Any] | None:
-    owned = (prim.json.get("extras") or {}).get("toonprep") if isinstance(prim.json.get("extras"), dict) else None
-    entry = owned.get(_ORIGINAL + channel) if isinstance(owned, dict) else None
-    if isinstance(entry, dict) and isinstance(entry.get("accessor"), int) and isinstance(entry.get("position"), int):
+    """The set as it was before the first bake (``extras.toonprep["masks.original.COLOR_N"]``), where whole."""
+    entry = toonprep_entry(prim, _ORIGINAL + channel)
+    if entry is not None and isinstance(entry.get("accessor"), int) and isinstance(entry.get("position"), int):
         return entry
     return None
 
@@ -269,11 +264,11 @@ def _original(prim: Primitive, channel: str) -> dict[str, Any] | None:
 def _occupied(prim: Primitive, channel: str, component: int) -> str | None:
     """What component ``component`` of ``channel`` holds that needs ``overwrite``; None when it is free."""
     name = "rgba"[component]
-    record = _record(prim)
+    record = masks_record(prim)
     ours = record is not None and record["channel"] == channel
     if ours and name in record["components"]:
         return None  # an earlier bake-masks wrote it (paint over it is layered, see _store)
-    mask = _painted(prim, channel)
+    mask = painted_mask(prim, channel)
     if mask is not None and name in str(mask.get("components", "")):
         return f"a mask toonprep paint painted ({channel}.{name})"
     if ours:
@@ -284,8 +279,7 @@ def _occupied(prim: Primitive, channel: str, component: int) -> str | None:
     else:
         if channel not in prim.attributes:
             return None
-        outline = _outline_record(prim)
-        if outline is not None and channel in outline.get("channels", []):
+        if channel in outline_channels(prim):
             return "bake-outline-normals' outline normal (rgb) and width (a)"
         if mask is not None and mask.get("created") is True:
             return None  # paint made the set and did not paint this component
@@ -295,7 +289,7 @@ def _occupied(prim: Primitive, channel: str, component: int) -> str | None:
         return None  # a VEC3 colour has no alpha to lose
     if bool(np.all(values.reshape(prim.vertex_count, -1)[:, component].astype(np.float64) == 1.0)):
         return None  # white, as exporters write a colour set nobody painted: the identity on the base colour
-    return _what(prim, channel)
+    return describe_data(prim, channel)
 
 
 def _check(prim: Primitive, plan: Plan, options: Options) -> None:
@@ -327,7 +321,7 @@ def _next_set(prim: Primitive) -> int:
 
 def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.ndarray]) -> dict[str, Any]:
     """Write the masks into the primitive (see the module docstring); returns its report row."""
-    record = _record(prim)
+    record = masks_record(prim)
     if record is not None and record["channel"] != plan.channel:
         _unbake(prim)  # the bake moves to another set: the old one goes back as it was
         record = None
@@ -414,7 +408,7 @@ def remove(doc: Document) -> dict[str, Any]:
     the pre-bake values elsewhere. Returns ``{"primitives": n, "kept_painted": vertices}``."""
     count = kept = 0
     for prim in doc.primitives(triangles_only=False):
-        if _record(prim) is not None:
+        if masks_record(prim) is not None:
             count += 1
             kept += _unbake(prim)
     doc.unrecord_step(NAME)
@@ -423,7 +417,7 @@ def remove(doc: Document) -> dict[str, Any]:
 
 def _unbake(prim: Primitive) -> int:
     """Undo the bake on ``prim`` (see :func:`remove`); returns the painted vertices kept."""
-    record = _record(prim)
+    record = masks_record(prim)
     channel, n = record["channel"], prim.vertex_count
     original = _original(prim, channel)
     owned = prim.toonprep_extras()
@@ -442,11 +436,11 @@ def _unbake(prim: Primitive) -> int:
         if kept:
             _write(prim, channel, values, _encoding(prim, channel, Options()))
         elif original is not None:
-            _insert(prim.attributes, original["position"], channel, original["accessor"])
+            insert_key(prim.attributes, original["position"], channel, original["accessor"])
         else:
             prim.remove_attribute(channel)
             if f"COLOR_{_set_number(channel) + 1}" in prim.attributes:
-                _neutral_set(prim, channel)  # sets stay contiguous
+                neutral_set(prim, channel)  # sets stay contiguous
     for key in (RECORD, _ORIGINAL + channel):
         owned.pop(key, None)
     if not owned:

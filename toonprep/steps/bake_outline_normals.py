@@ -78,7 +78,7 @@ from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals,
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
-from toonprep.paint import PAINT_MASKS
+from toonprep.steps.channel_safety import describe_data, insert_key, neutral_set, painted_mask
 
 NAME = "bake-outline-normals"
 RECORD = "outline_normals"
@@ -341,7 +341,7 @@ def _restored(prim: Primitive) -> tuple[dict[str, int], list[dict[str, int]]]:
     targets = [{k: v for k, v in t.items() if k not in ours} for t in prim.json.get("targets", [])]
     for entry in sorted(_kept(prim).values(), key=lambda e: e["position"]):
         holder = attributes if "target" not in entry else targets[entry["target"]]
-        _insert(holder, entry["position"], entry["channel"], entry["accessor"])
+        insert_key(holder, entry["position"], entry["channel"], entry["accessor"])
     for name in _gaps(attributes):
         attributes[name] = _NEUTRAL
     return attributes, targets
@@ -354,14 +354,6 @@ def _gaps(attributes: dict[str, Any]) -> list[str]:
         numbers = [int(k[len(prefix) + 1:]) for k in attributes if re.fullmatch(rf"{prefix}_\d+", k)]
         missing += [f"{prefix}_{k}" for k in range(max(numbers, default=-1)) if f"{prefix}_{k}" not in attributes]
     return missing
-
-
-def _neutral_set(prim: Primitive, name: str) -> None:
-    """A COLOR set of white (unorm8, the neutral vertex colour) or a TEXCOORD set of zeros."""
-    if name.startswith("COLOR_"):
-        prim.set_attribute(name, np.full((prim.vertex_count, 4), 255, np.uint8), normalized=True)
-    else:
-        prim.set_attribute(name, np.zeros((prim.vertex_count, 2), np.float32))
 
 
 def _unbake(prim: Primitive, prune: bool = True) -> tuple[list[str], list[str]]:
@@ -379,10 +371,10 @@ def _unbake(prim: Primitive, prune: bool = True) -> tuple[list[str], list[str]]:
         else:
             holder = prim.attributes
             restored.append(entry["channel"])
-        _insert(holder, entry["position"], entry["channel"], entry["accessor"])
+        insert_key(holder, entry["position"], entry["channel"], entry["accessor"])
     neutral = _gaps(prim.attributes)
     for name in neutral:
-        _neutral_set(prim, name)
+        neutral_set(prim, name)
     owned = prim.toonprep_extras()
     for key in [RECORD, _GENERATED_NORMAL, *kept]:
         owned.pop(key, None)
@@ -391,14 +383,6 @@ def _unbake(prim: Primitive, prune: bool = True) -> tuple[list[str], list[str]]:
         if not prim.json["extras"] and record.get("extras_created") is True:
             del prim.json["extras"]
     return restored, neutral
-
-
-def _insert(holder: dict[str, Any], position: int, key: str, value: Any) -> None:
-    """Put ``key: value`` at ``position`` among the keys of ``holder`` (in place)."""
-    items = [(k, v) for k, v in holder.items() if k != key]
-    items.insert(min(position, len(items)), (key, value))
-    holder.clear()
-    holder.update(items)
 
 
 def _keep_original(prim: Primitive, view: dict[str, int], targets: list[dict[str, int]], channel: str) -> dict:
@@ -483,21 +467,13 @@ def _occupant(prim: Primitive, view: dict[str, int], channel: str) -> str | None
         values = prim.doc.read_accessor(view[channel])
         if values.size and bool(np.all(values.astype(np.float64) == 1.0)):
             return None
-        mask = _painted(prim, channel)
+        mask = painted_mask(prim, channel)
         if mask is not None and mask.get("created") is True:
             painted = str(mask.get("components", ""))
             if set(painted) <= {"a"}:
                 return None
             return f"masks toonprep paint painted ({', '.join(painted)})"
-    return _what(prim, channel)
-
-
-def _painted(prim: Primitive, channel: str) -> dict[str, Any] | None:
-    """What ``toonprep paint`` recorded about its masks in ``channel`` (``extras.toonprep.paint_masks``)."""
-    extras = prim.json.get("extras")
-    masks = extras.get("toonprep", {}).get(PAINT_MASKS) if isinstance(extras, dict) else None
-    entry = masks.get(channel) if isinstance(masks, dict) else None
-    return entry if isinstance(entry, dict) else None
+    return describe_data(prim, channel)
 
 
 def _default_width(job: _Job) -> np.ndarray:
@@ -507,7 +483,7 @@ def _default_width(job: _Job) -> np.ndarray:
     prim, plan = job.prim, job.plan
     count = prim.vertex_count
     current = prim.attribute(plan.channel) if plan.channel in job.ours else None
-    painted = "a" in str((_painted(prim, plan.channel) or {}).get("components", ""))
+    painted = "a" in str((painted_mask(prim, plan.channel) or {}).get("components", ""))
     for values, known in ((current, True), (job.previous, painted)):
         if known and values is not None and values.reshape(count, -1).shape[1] == 4:
             return values.reshape(count, -1)[:, 3].astype(np.float64)
@@ -603,28 +579,6 @@ def _normal_texture(prim: Primitive) -> dict[str, Any] | None:
     material = prim.material or {}
     texture = material.get("normalTexture")
     return texture if isinstance(texture, dict) else None
-
-
-def _what(prim: Primitive, channel: str) -> str:
-    if channel.startswith("COLOR_"):
-        return "vertex colours" + (" (COLOR_0 multiplies the base colour)" if channel == "COLOR_0" else "")
-    if channel.startswith("TEXCOORD_"):
-        used = sorted(_textures_on(prim.material or {}, int(channel.split("_")[1])))
-        return "texture coordinates" + (f" used by the material's {', '.join(used)}" if used else "")
-    if channel == "TANGENT":
-        return "tangents"
-    return "data"
-
-
-def _textures_on(node: Any, texcoord: int) -> set[str]:
-    """Names of the texture references (``{"index": i, "texCoord": k}``) in a material that read set ``texcoord``."""
-    found: set[str] = set()
-    if isinstance(node, dict):
-        for key, value in node.items():
-            if isinstance(value, dict) and "index" in value and value.get("texCoord", 0) == texcoord:
-                found.add(key)
-            found |= _textures_on(value, texcoord)
-    return found
 
 
 def _read_width(prim: Primitive, source: str) -> np.ndarray:

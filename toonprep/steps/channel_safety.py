@@ -1,0 +1,148 @@
+"""Channel safety shared by the steps that write vertex channels (bake-outline-normals, bake-masks).
+
+Both steps follow one rule: a channel (or a component of a COLOR set) that holds data toonprep did not write is
+replaced only when the user asks (``overwrite``), and what is replaced is kept in the file and comes back when the
+bake is removed. This module holds what both need to apply it:
+
+* who wrote a channel: :func:`toonprep_entry` reads a step's record in ``primitive.extras.toonprep``;
+  :func:`outline_channels` lists what bake-outline-normals wrote, :func:`masks_record` what bake-masks wrote,
+  :func:`painted_mask` what ``toonprep paint`` painted;
+* how two toonprep steps share one COLOR set: its alpha is the outline width in both conventions (bake-masks'
+  ``width`` in ``a``, bake-outline-normals' COLOR target), so one bake keeps the other's width there
+  (:func:`masks_width_in_alpha`), while its rgb is the outline normal once bake-outline-normals writes the set
+  (a bake-masks mask there is then superseded: :func:`superseded_masks`);
+* how to say what a channel holds in a refusal (:func:`describe_data`);
+* how to put a channel back or keep sets contiguous: :func:`insert_key`, :func:`neutral_set`.
+
+Readers (the previewer, the three.js module) apply the same sharing rule: where the outline normal is read from the
+COLOR set bake-masks wrote, only its alpha counts, once, as the width.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from toonprep.gltf import Primitive
+from toonprep.paint import PAINT_MASKS
+
+#: The keys of the steps' records in ``primitive.extras.toonprep``.
+OUTLINE_RECORD = "outline_normals"
+MASKS_RECORD = "masks"
+
+
+def toonprep_entry(prim: Primitive, key: str) -> dict[str, Any] | None:
+    """``primitive.extras.toonprep[key]`` when it is an object, else None (nothing there, or another tool wrote
+    something else: it is then ignored, not followed)."""
+    extras = prim.json.get("extras")
+    owned = extras.get("toonprep") if isinstance(extras, dict) else None
+    entry = owned.get(key) if isinstance(owned, dict) else None
+    return entry if isinstance(entry, dict) else None
+
+
+def painted_mask(prim: Primitive, channel: str) -> dict[str, Any] | None:
+    """What ``toonprep paint`` recorded about its masks in ``channel`` (``extras.toonprep.paint_masks[channel]``:
+    ``{"components": "a", "created": bool}``), or None."""
+    masks = toonprep_entry(prim, PAINT_MASKS)
+    entry = masks.get(channel) if masks is not None else None
+    return entry if isinstance(entry, dict) else None
+
+
+def outline_channels(prim: Primitive) -> list[str]:
+    """The channels bake-outline-normals' record (``extras.toonprep.outline_normals.channels``) says it wrote."""
+    channels = (toonprep_entry(prim, OUTLINE_RECORD) or {}).get("channels")
+    return [c for c in channels if isinstance(c, str)] if isinstance(channels, list) else []
+
+
+def masks_record(prim: Primitive) -> dict[str, Any] | None:
+    """bake-masks' record ``extras.toonprep.masks`` (``{"channel": "COLOR_0", "components": "ra", "offset": "r",
+    "width": "a", "accessor": k}``) where it is whole: a string channel and components and an accessor index that
+    exists (a record another tool damaged is ignored)."""
+    entry = toonprep_entry(prim, MASKS_RECORD)
+    accessors = len(prim.doc.json.get("accessors", []))
+    if (entry is not None and isinstance(entry.get("channel"), str) and isinstance(entry.get("components"), str)
+            and isinstance(entry.get("accessor"), int) and 0 <= entry["accessor"] < accessors):
+        return entry
+    return None
+
+
+def masks_width_in_alpha(prim: Primitive, channel: str) -> bool:
+    """Whether bake-masks' outline-width mask is the alpha of COLOR set ``channel`` (a width toonprep knows, which
+    bake-outline-normals' COLOR target keeps as its own width)."""
+    record = masks_record(prim)
+    return record is not None and record["channel"] == channel and record.get("width") == "a"
+
+
+def superseded_masks(prim: Primitive, channel: str) -> list[str]:
+    """The bake-masks masks (``"offset"``, ``"width"``) in COLOR set ``channel`` that bake-outline-normals' COLOR
+    target replaces: every one but a width in alpha (rgb becomes the outline normal; an alpha that is not the width
+    mask becomes the outline width)."""
+    record = masks_record(prim)
+    if record is None or record["channel"] != channel:
+        return []
+    return [mask for mask in ("offset", "width") if record.get(mask) in tuple("rgba")
+            and not (mask == "width" and record[mask] == "a")]
+
+
+def toonprep_components(prim: Primitive, channel: str) -> str:
+    """The components of COLOR set ``channel`` that hold masks toonprep wrote: the ones bake-masks' record lists
+    for the set (only where it wrote the set), plus ``a`` where ``toonprep paint`` painted the alpha (a width)."""
+    record = masks_record(prim)
+    if record is None or record["channel"] != channel:
+        return ""
+    painted = "a" if "a" in str((painted_mask(prim, channel) or {}).get("components", "")) else ""
+    return "".join(c for c in "rgba" if c in record["components"] or c == painted)
+
+
+def holds_only_masks(prim: Primitive, channel: str, values: np.ndarray) -> bool:
+    """Whether COLOR set ``channel`` (its ``values``) holds nothing but masks toonprep wrote: bake-masks wrote it
+    and every component is one :func:`toonprep_components` names or is white (1) at every vertex. Such a set is no
+    one's unknown data: bake-outline-normals' COLOR target may take it without ``overwrite`` (keeping the width)."""
+    known = toonprep_components(prim, channel)
+    if not known:
+        return False
+    columns = np.asarray(values, np.float64).reshape(prim.vertex_count, -1)
+    return all(c in known or bool(np.all(columns[:, i] == 1.0)) for i, c in enumerate("rgba"[:columns.shape[1]]))
+
+
+def describe_data(prim: Primitive, channel: str) -> str:
+    """What ``channel`` holds, in words for a refusal: vertex colours, texture coordinates (and which of the
+    material's textures read them), tangents, or data."""
+    if channel.startswith("COLOR_"):
+        return "vertex colours" + (" (COLOR_0 multiplies the base colour)" if channel == "COLOR_0" else "")
+    if channel.startswith("TEXCOORD_"):
+        used = sorted(_textures_on(prim.material or {}, int(channel.split("_")[1])))
+        return "texture coordinates" + (f" used by the material's {', '.join(used)}" if used else "")
+    if channel == "TANGENT":
+        return "tangents"
+    return "data"
+
+
+def _textures_on(node: Any, texcoord: int) -> set[str]:
+    """Names of the texture references (``{"index": i, "texCoord": k}``) in a material that read set ``texcoord``."""
+    found: set[str] = set()
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if isinstance(value, dict) and "index" in value and value.get("texCoord", 0) == texcoord:
+                found.add(key)
+            found |= _textures_on(value, texcoord)
+    return found
+
+
+def insert_key(holder: dict[str, Any], position: int, key: str, value: Any) -> None:
+    """Put ``key: value`` at ``position`` among the keys of ``holder`` (in place; a channel put back where it was,
+    so the attributes' JSON is the input's)."""
+    items = [(k, v) for k, v in holder.items() if k != key]
+    items.insert(min(position, len(items)), (key, value))
+    holder.clear()
+    holder.update(items)
+
+
+def neutral_set(prim: Primitive, name: str) -> None:
+    """Write a neutral set ``name``: COLOR white (unorm8, the identity on the base colour) or TEXCOORD zeros; what
+    keeps COLOR/TEXCOORD sets contiguous where a higher set stays."""
+    if name.startswith("COLOR_"):
+        prim.set_attribute(name, np.full((prim.vertex_count, 4), 255, np.uint8), normalized=True)
+    else:
+        prim.set_attribute(name, np.zeros((prim.vertex_count, 2), np.float32))
