@@ -136,6 +136,21 @@ def check_output(args: argparse.Namespace) -> Path:
     return target
 
 
+def distinct_paths(outputs: dict[str, Path | None], inputs: dict[str, Path | None]) -> None:
+    """Refuse, before any work, two outputs that are one file, or an output that is an input (``{option: path}``,
+    ``None`` for an option not given): writing would silently lose one of them."""
+    import os
+
+    seen: dict[str, str] = {os.path.realpath(p): f"the input {name}" for name, p in inputs.items() if p is not None}
+    for name, path in outputs.items():
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            raise ToonprepError(f"{name} {str(path)!r} is {seen[key]}: give another path")
+        seen[key] = f"the output {name}"
+
+
 def load_document(args: argparse.Namespace, ui: UI) -> Document:
     """Load INPUT as a document, reporting what the loader noted (decoded compression, ...).
 

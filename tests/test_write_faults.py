@@ -357,3 +357,148 @@ def test_in_place_with_a_file_size_limit_leaves_the_input(suffix, models_dir, tm
         status, out, err = _toonprep(["bake-outline-normals", str(asset), "--in-place"], capsys)
     _assert_refused(status, out, err, folder, os.strerror(errno.EFBIG), "bake-outline-normals")
     assert _snapshot(folder) == before
+
+
+# ------------------------------------------------------------------------------------------------ sets of outputs
+# Commands that write several separate files (not a glTF and its own external files): (id, argv, needs OpenGL).
+# They are written together, all of them or none (toonprep.gltf.atomic): a fault at any file of the set, also Ctrl+C,
+# leaves every file as it was before the run.
+SETS = [
+    ("bake-ramp-atlas-listing-preview",
+     ["bake-ramp", "--from", "{RAMPS}", "-o", "{OUT}/atlas.png", "--preview", "{OUT}/swatch.png"], False),
+    ("bake-ramp-png-embed",
+     ["bake-ramp", "--preset", "soft-skin", "-o", "{OUT}/skin.png", "--embed", "{IN}", "--material", "Skin",
+      "--embed-output", "{OUT}/robot.glb"], False),
+    ("bake-ramp-embed-gltf",
+     ["bake-ramp", "--preset", "soft-skin", "-o", "{OUT}/skin.png", "--embed", "{IN}", "--material", "Skin",
+      "--embed-output", "{OUT}/robot.gltf"], False),
+    ("bake-ramp-hatching-tiles",
+     ["bake-ramp", "--hatching", "--levels", "2", "--hatch-size", "64", "--tiles", "-o", "{OUT}/hatch.png"], False),
+    ("preview-png-gif",
+     ["preview", "{IN}", "-o", "{OUT}/p.png", "--turntable", "2", "--gif", "{OUT}/t.gif", "--size", "96x72"], True),
+    ("paint-output-screenshot",
+     ["paint", "{IN}", "--strokes", "{STROKES}", "-o", "{OUT}/a.glb", "--screenshot", "{OUT}/s.png", "--size",
+      "96x72"], True),
+]
+
+
+def _previous_run(template, inputs, out: Path, capsys) -> dict[str, bytes]:
+    """Run the command into ``out`` and put an older version of every file it wrote there instead (its bytes plus
+    a marker: what a run before this one left). Returns those files' bytes."""
+    status, _, err = _toonprep(_argv(template, inputs, out), capsys)
+    assert status == 0, err
+    for path in out.rglob("*"):
+        if path.is_file():
+            data = path.read_bytes()
+            path.write_bytes(data + (b" " if path.suffix in (".gltf", ".json") else b"\0" * 4))  # still readable
+    return _snapshot(out)
+
+
+@contextlib.contextmanager
+def _fault_at(stage: str, k: int, out: Path, fault: BaseException):
+    """Raise ``fault`` at the ``k``-th file written under ``out``: while writing its temporary file (``write``) or
+    at its rename onto the target (``rename``). The writer's own code runs, only the system call fails."""
+    from toonprep.gltf import atomic
+
+    calls = {"n": 0}
+    real_write, real_replace = atomic._write_temp, os.replace
+
+    def hit(target) -> bool:
+        if not str(target).startswith(str(out)):
+            return False
+        calls["n"] += 1
+        return calls["n"] - 1 == k
+
+    def write(target, data):
+        if hit(target):
+            raise fault
+        return real_write(target, data)
+
+    def replace(source, target):
+        if hit(target) and not str(target).endswith(".tmp"):
+            raise fault
+        return real_replace(source, target)
+
+    with pytest.MonkeyPatch.context() as patch:
+        if stage == "write":
+            patch.setattr(atomic, "_write_temp", write)
+        else:
+            patch.setattr(atomic.os, "replace", replace)
+        yield calls
+
+
+@pytest.mark.parametrize("stage", ["write", "rename"])
+@pytest.mark.parametrize(("command", "template", "gl"), SETS, ids=[c[0] for c in SETS])
+def test_a_fault_at_any_file_of_a_set_changes_none(command, template, gl, stage, inputs, tmp_path, capsys, request):
+    if gl:
+        request.getfixturevalue("renderer")
+    out = tmp_path / "out"
+    before = _previous_run(template, inputs, out, capsys)
+    count = len(before)
+    assert count >= 2, before  # a set: more than one file
+    for k in range(count):
+        for fault, code in ((OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)), 2), (KeyboardInterrupt(), 130)):
+            with _fault_at(stage, k, out, fault) as calls:
+                status, text, err = _toonprep(_argv(template, inputs, out), capsys)
+            assert calls["n"] > k, (k, calls)  # the fault was reached
+            assert status == code, (k, err)
+            if code == 2:
+                _assert_refused(status, text, err, out, os.strerror(errno.ENOSPC), command)
+            else:
+                assert err == ["toonprep: interrupted"] and text == "", err
+            assert _snapshot(out) == before, (stage, k, type(fault).__name__)  # every file as it was, nothing more
+    status, _, err = _toonprep(_argv(template, inputs, out), capsys)  # and without a fault every file is replaced
+    assert status == 0, err
+    after = _snapshot(out)
+    assert sorted(after) == sorted(before) and all(after[name] != before[name] for name in before)
+
+
+@pytest.mark.parametrize(("command", "template", "gl"), SETS, ids=[c[0] for c in SETS])
+def test_a_real_fault_at_the_largest_file_of_a_set_writes_none(command, template, gl, inputs, tmp_path, capsys,
+                                                                request):
+    """RLIMIT_FSIZE just below the largest file: every other file of the set would fit, yet none is written (before
+    issue 10's follow-up the files written before the largest one stayed)."""
+    if gl:
+        request.getfixturevalue("renderer")
+    warm = tmp_path / "warm"
+    status, _, err = _toonprep(_argv(template, inputs, warm), capsys)
+    assert status == 0, err
+    sizes = sorted(p.stat().st_size for p in warm.rglob("*") if p.is_file())
+    assert sizes[0] < sizes[-1]
+    out = tmp_path / "limited"
+    with file_size_limit(sizes[-1] - 1):
+        status, text, err = _toonprep(_argv(template, inputs, out), capsys)
+    _assert_refused(status, text, err, out, os.strerror(errno.EFBIG), command)
+    assert [p for p in _listing(out) if not (out / p).is_dir()] == []
+
+
+def test_a_refusal_found_late_writes_none_of_the_set(inputs, tmp_path, capsys):
+    """bake-ramp --embed into a .gltf whose external file name is held by a folder: refused when the glTF is
+    saved, after the ramp PNG is made; the PNG is not written either."""
+    out = tmp_path / "out"
+    (out / "robot.toonprep.bin").mkdir(parents=True)
+    argv = ["bake-ramp", "--preset", "soft-skin", "-o", str(out / "skin.png"), "--preview", str(out / "sw.png"),
+            "--embed", str(inputs["IN"]), "--material", "Skin", "--embed-output", str(out / "robot.gltf")]
+    status, text, err = _toonprep(argv, capsys)
+    assert status == 2 and len(err) == 1 and "folder" in err[0] and text == "", err
+    assert _listing(out) == ["robot.toonprep.bin"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["bake-ramp", "--from", "{RAMPS}", "-o", "{OUT}/a.png", "--listing", "{RAMPS}"],
+    ["bake-ramp", "--from", "{RAMPS}", "-o", "{OUT}/a.png", "--preview", "{OUT}/a.png"],
+    ["bake-ramp", "--from", "{RAMPS}", "-o", "{OUT}/a.png", "--listing", "{OUT}/../out/a.png"],
+    ["bake-ramp", "--hatching", "-o", "{OUT}/h.png", "--listing", "{OUT}/h.png"],
+    ["preview", "{IN}", "-o", "{IN}"],
+    ["preview", "{IN}", "-o", "{OUT}/p.png", "--turntable", "2", "--gif", "{OUT}/p.png"],
+    ["preview", "{IN}", "-o", "{OUT}/p.gif"],
+    ["paint", "{IN}", "--strokes", "{STROKES}", "-o", "{OUT}/a.glb", "--screenshot", "{STROKES}"],
+])
+def test_one_file_named_twice_is_refused(argv, inputs, tmp_path, capsys):
+    """An output that is another output of the run, or one of its inputs: one line, nothing written, inputs kept."""
+    out = tmp_path / "out"
+    out.mkdir()
+    before = _snapshot(inputs["IN"].parent)
+    status, text, err = _toonprep(_argv(argv, inputs, out), capsys)
+    assert status == 2 and len(err) == 1 and err[0].startswith("toonprep: error: ") and text == "", err
+    assert _listing(out) == [] and _snapshot(inputs["IN"].parent) == before

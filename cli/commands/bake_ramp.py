@@ -134,7 +134,7 @@ def _gl_sphere(ui: Any) -> Any:
 
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
-    from toonprep.gltf.document import write_atomic
+    from toonprep.gltf.atomic import write_files_atomic
     from toonprep.ramp.atlas import build_atlas, load_ramps, ramp_spec
     from toonprep.ramp.png import ramp_png
     from toonprep.ramp.swatch import render_preview
@@ -157,6 +157,9 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         require(args.material is not None, "--embed needs --material NAME")
         require(args.from_file is None, "--embed takes one ramp: use --stops, --bands or --preset, not --from")
 
+    listing_path = (args.listing or args.output.with_suffix(".json")) if args.from_file is not None else None
+    embed_target = _embed_target(args) if args.embed is not None else None
+    _distinct(args, {"--listing": listing_path, "--embed-output": embed_target})
     if args.from_file is not None:
         for option in _RAMP_OPTIONS:
             require(getattr(args, option) is None, f"{_dashed(option)} is set per ramp in the --from file")
@@ -168,33 +171,42 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
 
     summary: dict[str, Any] = {"width": listing["width"], "height": listing["height"], "linear": args.linear}
     summary["ramps"] = listing["ramps"]
-    doc = embed_target = None
+    doc = None
     if args.embed is not None:
-        doc, embed_target, report = _embed(args, ui)
+        doc, report = _embed(args, ui)
         summary["embedded"] = {"file": str(embed_target), **report}
     preview = None
     if args.preview is not None:
         rows = [(pixels[entry["row"]], spec) for entry, (_, spec) in zip(listing["ramps"], ramps, strict=True)]
         preview = ramp_png(render_preview(rows, sphere=_gl_sphere(ui)))
 
-    # Everything is computed: only now write the files (each atomically).
+    # Everything is computed: only now write the files, all of them or none (the glTF, which may be compressed and
+    # may have external files, through its own save with the others as extra files).
+    files: dict[Path, bytes] = {}
     if args.output is not None:
-        write_atomic(args.output, png)
+        files[args.output] = png
         summary["output"] = str(args.output)
-        ui.info(str(args.output))
-    if args.from_file is not None:
-        listing_path = args.listing or args.output.with_suffix(".json")
-        write_atomic(listing_path, (json.dumps({"image": args.output.name, **listing}, indent=2) + "\n").encode())
+    if listing_path is not None:
+        files[listing_path] = (json.dumps({"image": args.output.name, **listing}, indent=2) + "\n").encode()
         summary["listing"] = str(listing_path)
-        ui.info(str(listing_path))
     if preview is not None:
-        write_atomic(args.preview, preview)
+        files[args.preview] = preview
         summary["preview"] = str(args.preview)
-        ui.info(str(args.preview))
     if doc is not None:
-        doc.save(embed_target, compress=compression)
-        ui.info(str(embed_target))
+        doc.save(embed_target, compress=compression, also=files)
+    else:
+        write_files_atomic(files)
+    for path in [*files, *([embed_target] if doc is not None else [])]:
+        ui.info(str(path))
     return summary
+
+
+def _distinct(args: argparse.Namespace, outputs: dict[str, Path | None]) -> None:
+    """No output of bake-ramp is another output or one of its inputs (refused before any work)."""
+    from ..common import distinct_paths
+
+    distinct_paths({"-o": args.output, "--preview": args.preview, **outputs},
+                   {"--from": getattr(args, "from_file", None), "--embed": getattr(args, "embed", None)})
 
 
 _HATCH_OPTIONS = ("tones", "levels", "tiles")
@@ -231,7 +243,7 @@ def _run_hatching(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
 
     import numpy as np
 
-    from toonprep.gltf.document import write_atomic
+    from toonprep.gltf.atomic import write_files_atomic
     from toonprep.ramp.hatching import bake_tam, tam_atlas, tam_images
     from toonprep.ramp.png import encode_png
 
@@ -239,6 +251,7 @@ def _run_hatching(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     for option in _RAMP_OPTIONS + ("embed", "preview", "linear"):
         require(getattr(args, option) in (None, False), f"{_dashed(option)} does not apply to --hatching")
     require(args.listing is None or not args.tiles, "--listing goes with the atlas, not --tiles")
+    _distinct(args, {"--listing": args.listing or args.output.with_suffix(".json")})
     spec = hatch_spec(args)
     tam = bake_tam(spec)
     atlas, listing = tam_atlas(tam)
@@ -260,29 +273,34 @@ def _run_hatching(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         files.append((args.output, png(atlas)))
     listing_path = args.listing or args.output.with_suffix(".json")
     files.append((listing_path, (json.dumps(listing, indent=2) + "\n").encode()))
-    for path, data in files:  # everything is computed: only now write (each file atomically)
-        write_atomic(path, data)
+    write_files_atomic(dict(files))  # everything is computed: only now write, all of them or none
     for path, _ in files:
         ui.info(str(path))
     return {"hatching": True, "tones": list(spec.tones), "coverage": tam.coverage.round(4).tolist(),
             "sizes": tam.sizes, "files": [str(path) for path, _ in files], "listing": str(listing_path)}
 
 
-def _embed(args: argparse.Namespace, ui: Any) -> tuple[Any, Path, dict[str, Any]]:
-    """Load --embed and add the ramp to --material (the step bakes it again: the same bytes as the PNG)."""
-    from toonprep.gltf import load
-    from toonprep.steps import embed_ramp
-
+def _embed_target(args: argparse.Namespace) -> Path:
+    """Where --embed writes (--embed-output, default IN.toon.glb beside IN), checked before any work."""
     source: Path = args.embed
     target = args.embed_output or source.with_name(source.stem + ".toon.glb")
     require(target.resolve() != source.resolve(), "--embed-output is the input: give another path")
     require(
         target.suffix.lower() in (".glb", ".gltf"), f"--embed-output must end in .glb or .gltf, not {target.name!r}"
     )
-    doc = load(source, allow_outside=args.allow_external)
+    require(not target.is_dir(), f"--embed-output {str(target)!r} is a folder: give a file name")
+    return target
+
+
+def _embed(args: argparse.Namespace, ui: Any) -> tuple[Any, dict[str, Any]]:
+    """Load --embed and add the ramp to --material (the step bakes it again: the same bytes as the PNG)."""
+    from toonprep.gltf import load
+    from toonprep.steps import embed_ramp
+
+    doc = load(args.embed, allow_outside=args.allow_external)
     for note in doc.notes:
         ui.warn(note)
     options = embed_ramp.Options(
         material=args.material, ramp=_ramp_table(args), width=args.width, height=args.height, linear=args.linear
     )
-    return doc, target, embed_ramp.apply(doc, options)
+    return doc, embed_ramp.apply(doc, options)

@@ -93,7 +93,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.preview.renderer import RenderOptions
     from toonprep.window import ViewState, display_problem
 
-    from ..common import load_document, output_path, parse_floats, save_document
+    from ..common import distinct_paths, load_document, output_path, parse_floats, save_document
 
     headless = args.strokes is not None or args.screenshot is not None
     require(args.record is None or not headless,
@@ -116,6 +116,8 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
             raise ToonprepError(f"paint opens a window and {problem}; replay a strokes file without one: "
                                 "--strokes FILE")
     output = output_path(args) if args.strokes is not None or not headless else None  # a bad -o: before any work
+    distinct_paths({"output": output, "--record": args.record, "--screenshot": args.screenshot},
+                   {"INPUT": args.input, "--strokes": args.strokes})
     recovery = recovery_path(output) if output is not None and not headless else None
     doc = load_document(args, ui)
     session = paint.PaintSession(doc)
@@ -138,14 +140,26 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     if focus is not None:
         state.pan = tuple(float(f - c) for f, c in zip(focus, _scene_centre(session), strict=True))
 
-    def save() -> str:
+    def screenshot() -> bytes:
+        from toonprep.paint.window import paint_picture
+        from toonprep.preview.images import encode_png
+
+        return encode_png(paint_picture(session, options, state))
+
+    def save(with_screenshot: bool = False) -> str:
+        """Write the output, with --record's strokes and (headless) the screenshot: all of them or none."""
         report = session.write()
-        target = save_document(doc, args, ui)
-        summary.update(output=str(target), **report)
+        extra: dict[Path, bytes] = {}
+        if with_screenshot:  # rendered after the write (the picture shows the written channels), before any file
+            extra[args.screenshot] = screenshot()
+            summary["screenshot"] = str(args.screenshot)
         if args.record is not None:
-            paint.save_strokes(args.record, session.strokes)
+            extra[args.record] = paint.encode_strokes(session.strokes)
             summary["record"] = str(args.record)
-            ui.info(str(args.record))
+        target = save_document(doc, args, ui, also=extra)
+        summary.update(output=str(target), **report)
+        for path in extra:
+            ui.info(str(path))
         if recovery is not None:
             recovery.unlink(missing_ok=True)
         _tell(ui, report)
@@ -155,14 +169,13 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         if args.strokes is not None:
             for stroke in paint.load_strokes(args.strokes, brush):
                 session.apply(stroke)
-            save()
-        if args.screenshot is not None:
-            from toonprep.gltf import write_atomic
-            from toonprep.paint.window import paint_picture
-            from toonprep.preview.images import encode_png
+            save(with_screenshot=args.screenshot is not None)
+        else:  # --screenshot alone: the picture of the input
+            from toonprep.gltf.atomic import write_files_atomic
 
-            write_atomic(args.screenshot, encode_png(paint_picture(session, options, state)))
+            write_files_atomic({args.screenshot: screenshot()})
             summary["screenshot"] = str(args.screenshot)
+            ui.release()
             ui.info(str(args.screenshot))
         return summary
 

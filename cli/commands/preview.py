@@ -233,11 +233,12 @@ def _int_or_none(text: str) -> int | None:
 
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
-    from toonprep.gltf import load, write_atomic
+    from toonprep.gltf import load
+    from toonprep.gltf.atomic import write_files_atomic
     from toonprep.preview.images import encode_gif, encode_png
     from toonprep.preview.views import render_views
 
-    from ..common import load_document, parse_floats
+    from ..common import distinct_paths, load_document, parse_floats
 
     require((args.turntable is None) == (args.gif is None), "--turntable N and --gif OUT.gif go together")
     require(args.turntable is None or 1 <= args.turntable <= 720, "--turntable needs 1..720 frames")
@@ -247,6 +248,13 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     output = args.output
     if output is None and args.gif is None:
         output = args.input.with_name(args.input.stem + ".preview.png")
+    require(output is None or output.suffix.lower() == ".png", f"-o must be a .png file, not {str(output)!r}")
+    require(args.gif is None or args.gif.suffix.lower() == ".gif", f"--gif must be a .gif file, not {str(args.gif)!r}")
+    for path, what in ((output, "-o"), (args.gif, "--gif")):
+        require(path is None or not path.is_dir(), f"{what} {str(path)!r} is a folder: give a file name")
+    distinct_paths({"-o": output, "--gif": args.gif}, {"INPUT": args.input, "--compare": args.compare,
+                                                       "--ramp": Path(args.ramp) if args.ramp else None,
+                                                       "--tam": args.tam})
     options = render_options(args)
     start = time.perf_counter()
     documents = [load_document(args, ui)]
@@ -269,14 +277,18 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     }
     if args.compare is not None:
         summary["compare_primitives"] = views["rows"][1]
+    files: dict[Path, bytes] = {}  # every picture encoded, then written all together or none
     if output is not None:
-        write_atomic(output, encode_png(views["image"]))
+        files[output] = encode_png(views["image"])
         summary["output"] = str(output)
-        ui.info(str(output))
     if args.gif is not None:
-        write_atomic(args.gif, encode_gif(views["frames"], args.frame_ms))
+        files[args.gif] = encode_gif(views["frames"], args.frame_ms)
         summary["gif"] = str(args.gif)
         summary["frames"] = len(views["frames"])
+    write_files_atomic(files)
+    if output is not None:
+        ui.info(str(output))
+    if args.gif is not None:
         ui.info(f"{args.gif} ({len(views['frames'])} frames)")
     summary["seconds"] = round(time.perf_counter() - start, 3)
     return summary

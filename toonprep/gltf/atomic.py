@@ -10,9 +10,13 @@ Contract: the files are either all in place with their new bytes, or none is cha
 2. Only then are the temporary files renamed onto their targets, in the order given (give the file that references
    the others last: a reader never sees a .gltf whose .bin is not there yet). With several files, an existing target
    is first hard-linked to a backup name, so that if a later rename fails the earlier ones are undone.
-3. On any failure every temporary file, backup and folder this call created is removed, and the fault becomes one
-   :class:`~toonprep.errors.ToonprepError` naming the path and the reason (``cannot write 'out/a.glb': No space left
-   on device``).
+3. On any failure (also Ctrl+C: ``KeyboardInterrupt``) every temporary file, backup and folder this call created is
+   removed, and a fault becomes one :class:`~toonprep.errors.ToonprepError` naming the path and the reason
+   (``cannot write 'out/a.glb': No space left on device``).
+
+A command with several outputs (a glTF and its sidecars, a ramp PNG and its listing and the glTF it embeds into, a
+preview PNG and GIF, paint's output and its strokes or screenshot) computes every file's bytes first and then hands
+them all to one call, merged with :func:`merge_outputs`, which refuses one file named twice.
 """
 
 from __future__ import annotations
@@ -32,9 +36,26 @@ def write_atomic(path: Path, data: bytes) -> None:
     write_files_atomic({Path(path): data})
 
 
+def merge_outputs(*groups: Mapping[Path, bytes] | None) -> dict[Path, bytes]:
+    """The files of ``groups`` as one ``{path: bytes}`` for :func:`write_files_atomic`, in order (give the group
+    holding the file that references the others last). Two entries for the same file (also ``a/../b`` and ``b``, or
+    a link) are refused: one would silently replace the other."""
+    merged: dict[Path, bytes] = {}
+    seen: dict[str, Path] = {}
+    for group in groups:
+        for path, data in (group or {}).items():
+            key = os.path.realpath(path)
+            if key in seen:
+                raise ToonprepError(f"{str(seen[key])!r} and {str(path)!r} are the same file: give each output its "
+                                    "own path")
+            seen[key] = Path(path)
+            merged[Path(path)] = data
+    return merged
+
+
 def write_files_atomic(files: Mapping[Path, bytes]) -> None:
     """Write every ``{path: bytes}`` of ``files`` or none of them (see the module docstring); renamed in order."""
-    targets = [Path(p) for p in files]
+    targets = [Path(p) for p in merge_outputs(files)]
     for target in targets:
         if target.is_dir():
             raise ToonprepError(f"cannot write {str(target)!r}: it is a folder")

@@ -24,7 +24,7 @@ from .. import __version__
 from ..errors import ToonprepError
 from . import accessors as acc
 from . import container
-from .atomic import write_atomic, write_files_atomic  # noqa: F401  (write_atomic: re-exported)
+from .atomic import merge_outputs, write_atomic, write_files_atomic  # noqa: F401  (write_atomic: re-exported)
 
 if TYPE_CHECKING:
     from .encode_compressed import Compression
@@ -514,7 +514,7 @@ class Document:
         A fault is a :class:`ToonprepError` naming the path.
         ``compress`` writes meshes compressed (:mod:`toonprep.gltf.encode_compressed`)."""
         path = Path(path)
-        write_files_atomic({**(also or {}), **self.output_files(path, compress)})  # the main file last
+        write_files_atomic(merge_outputs(also, self.output_files(path, compress)))  # the main file last
         return path
 
     def output_files(self, path: str | os.PathLike[str], compress: Compression | None = None) -> dict[Path, bytes]:

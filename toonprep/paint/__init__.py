@@ -17,6 +17,7 @@ from toonprep.paint.session import (
     Part,
     Stroke,
     channel_name,
+    encode_strokes,
     load_strokes,
     parse_channel,
     save_strokes,
@@ -26,6 +27,6 @@ from toonprep.paint.session import (
 
 __all__ = [
     "BRUSHES", "DEFAULT_CHANNEL", "DIRECTION_MODES", "PAINT_MASKS", "Brush", "PaintSession", "Part", "Stroke",
-    "channel_name", "load_strokes", "parse_channel", "save_strokes",
+    "channel_name", "encode_strokes", "load_strokes", "parse_channel", "save_strokes",
     "strokes_from_json", "strokes_to_json",
 ]

@@ -265,11 +265,16 @@ def load_strokes(path: Path, defaults: Brush) -> list[Stroke]:
     return strokes_from_json(data, defaults, Path(path).name)
 
 
+def encode_strokes(strokes: Sequence[Stroke]) -> bytes:
+    """The bytes of a strokes file holding ``strokes`` (what :func:`save_strokes` writes)."""
+    return (json.dumps(strokes_to_json(strokes), indent=1) + "\n").encode()
+
+
 def save_strokes(path: Path, strokes: Sequence[Stroke]) -> None:
     """Write ``strokes`` as a strokes file, atomically."""
     from toonprep.gltf import write_atomic
 
-    write_atomic(Path(path), (json.dumps(strokes_to_json(strokes), indent=1) + "\n").encode())
+    write_atomic(Path(path), encode_strokes(strokes))
 
 
 # --------------------------------------------------------------------------------------------------- array helpers
@@ -860,7 +865,7 @@ class PaintSession:
         Report: ``strokes``, ``dabs``, and ``primitives``: one entry per primitive written (``label``, ``mesh``,
         ``primitive``, ``normals``: vertices changed, ``channels``: {attribute: vertices changed}).
         """
-        from toonprep.steps.normal_layers import paint_key, write_layer
+        from toonprep.steps.normal_layers import migrate, paint_key, write_layer
 
         require(self._active is None, "finish the stroke before writing")
         written: dict[tuple[int, int], dict[str, Any]] = {}
@@ -885,6 +890,7 @@ class PaintSession:
                     entry["channels"][attribute] = count
             if entry["normals"] or entry["channels"]:
                 written[key] = entry
+        migrate(self.doc)  # an older toonprep's layer starts become vertex attributes (also when no normal changed)
         strokes = self.strokes
         before = self._previous
         options = {
