@@ -137,11 +137,21 @@ def test_altered_values_zero_normals_and_degenerate_triangles(models_dir, tmp_pa
     doc.save(broken)
     report = check_document(load(broken), load(baked))
     lines = [f["line"] for f in report["findings"]]
-    assert f"{prim.label}: 3 NORMAL rows are zero or NaN" in lines
-    assert f"{prim.label}: 1 POSITION rows are NaN or infinite" in lines
-    assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area)" in lines
+    made = " (the baked file had 0 in all: a later tool made them)"
+    assert f"{prim.label}: 3 NORMAL rows are zero or NaN{made}" in lines
+    assert f"{prim.label}: 1 POSITION rows are NaN or infinite{made}" in lines
+    assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area){made}" in lines
     assert any("differ from the baked outline normal" in line for line in lines)
     assert report["compared"][0]["differing"] >= 1
+    health = [f for f in report["findings"] if f["kind"] == "health"]
+    assert len(health) == 3 and all(f["origin"] == "downstream" and f["fails"] for f in health)
+    assert report["health"]["file"] == {"zero_normals": 3, "bad_positions": 1, "degenerate_triangles": 1}
+    assert report["health"]["baked"] == {"zero_normals": 0, "bad_positions": 0, "degenerate_triangles": 0}
+    # without the baked file the health problems' origin is unknown: reported, not failing (and the flipped outline
+    # normals are still unit vectors, so alone the file passes); --strict fails on them
+    alone = check_document(load(broken))
+    assert alone["ok"] and {f["origin"] for f in alone["findings"]} == {"unknown"}
+    assert not check_document(load(broken), strict=True)["ok"]
 
 
 def test_not_unit_and_dropped_records(models_dir, tmp_path):
@@ -221,3 +231,59 @@ def test_against_a_file_without_a_bake_says_nothing_was_compared(models_dir, tmp
     result = _check(baked, "--against", adjacency_only)
     assert result.returncode == 0
     assert "adjacency.glb records no bake-outline-normals: no outline normals were compared" in result.stderr
+
+
+ALIEN_DEGENERATE = ["mesh 2 'Mesh body' primitive 0: 4 degenerate triangles (repeated index or zero area)",
+                    "mesh 2 'Mesh body' primitive 1: 2 degenerate triangles (repeated index or zero area)",
+                    "mesh 3 'Mesh head' primitive 0: 1 degenerate triangles (repeated index or zero area)"]
+
+
+def test_an_artists_slivers_are_reported_not_failed(models_dir, tmp_path):
+    """alien.glb (Kenney) has 7 degenerate triangles of its own. A fresh bake of it passes (exit 0, the slivers as
+    warnings on stderr); --strict fails on them, one line each on stdout; --json says kind, origin and fails."""
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]], "alien.glb")
+    done = _check(baked)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.splitlines() == [f"{baked.name}: every recorded channel survived (bake-outline-normals); "
+                                        "3 mesh health warning(s)"]
+    assert done.stderr.splitlines() == [f"toonprep: warning: {line} [mesh health, not a toon channel: --strict fails "
+                                        "on it]" for line in ALIEN_DEGENERATE]
+    assert _check(baked, "-q").stdout == "" and _check(baked, "-q").stderr == ""
+    strict = _check(baked, "--strict")
+    assert strict.returncode == 1 and strict.stdout.splitlines() == ALIEN_DEGENERATE
+    report = json.loads(_check(baked, "--json").stdout)
+    assert report["ok"] and report["exit_status"] == 0 and report["health"]["file"]["degenerate_triangles"] == 7
+    assert [(f["kind"], f["problem"], f["origin"], f["fails"]) for f in report["findings"]] == [
+        ("health", "degenerate_triangles", "unknown", False)] * 3
+    against = json.loads(_check(baked, "--against", baked, "--json").stdout)
+    assert against["ok"] and {f["origin"] for f in against["findings"]} == {"input"}
+    assert all(f["line"].endswith("(already in the baked file)") for f in against["findings"])
+
+
+def test_a_dropped_channel_fails_while_the_slivers_only_warn(models_dir, tmp_path):
+    """alien.glb baked, then gltfpack (which merges its primitives and drops _OUTLINE_NORMAL): exit 1 with one
+    stdout line per lost channel and none for the slivers, which are the artist's (the baked file had all 7)."""
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]], "alien.glb")
+    packed = tmp_path / "packed.glb"
+    downstream.gltfpack(baked, packed)
+    done = _check(packed, "--against", baked)
+    assert done.returncode == 1
+    lines = done.stdout.splitlines()
+    assert lines and all(line.endswith("_OUTLINE_NORMAL (bake-outline-normals' outline normals) is gone")
+                         for line in lines), lines
+    warned = [line for line in done.stderr.splitlines() if "degenerate triangles" in line]
+    assert warned and all("already in the baked file" in line for line in warned), done.stderr
+    report = check_document(load(packed), load(baked))
+    assert report["health"]["file"]["degenerate_triangles"] == report["health"]["baked"]["degenerate_triangles"] == 7
+    assert {(f["kind"], f["fails"]) for f in report["findings"]} == {("loss", True), ("health", False)}
+    # the same file, with slivers a tool added after the bake: those fail too
+    doc = load(packed)
+    prim = doc.primitives()[0]
+    triangles = prim.triangles.copy()
+    triangles[:5, 1] = triangles[:5, 0]
+    prim.json["indices"] = doc.add_accessor(triangles.reshape(-1).astype(np.uint32), target=34963)
+    worse = tmp_path / "worse.glb"
+    doc.save(worse)
+    report = check_document(load(worse), load(baked))
+    made = [f for f in report["findings"] if f["kind"] == "health" and f["fails"]]
+    assert made and all(f["origin"] == "downstream" for f in made)

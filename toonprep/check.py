@@ -12,7 +12,11 @@ For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped tha
 * ``embed-ramp``: the material still names its ramp texture (``extras.toonprep.ramp.texture``), and it has an image.
 
 Health, every triangle primitive: zero or NaN NORMAL rows, NaN or infinite positions, degenerate triangles (a
-repeated index or zero area).
+repeated index or zero area). These are about the mesh, not about toonprep's channels, and an artist's mesh often has
+them from the start (slivers), so a health finding fails the check only where a later tool made it: with ``against``,
+a problem the checked file has more of (over the whole scene, as tools merge and split primitives) than the file
+toonprep wrote is ``origin`` ``downstream`` and fails; one it had already is ``input`` and does not; without
+``against`` the origin is ``unknown`` and it does not. ``strict`` makes every finding fail.
 
 ``against`` (the file toonprep wrote) compares the outline-normal channel by position, so it works after welding,
 re-indexing, merging and quantization by another tool: every baked vertex (world space) is matched to the checked
@@ -20,7 +24,7 @@ file's vertices within ``1e-3`` of the scene's extent, and one of them must hold
 degrees, in world space (tangent-space channels decoded through the file's own NORMAL and TANGENT, as a shader
 does, so a regenerated or quantized frame counts too).
 
-Each problem is one :class:`Finding`; the file passes when there are none.
+Each problem is one :class:`Finding`; the file passes when none of them ``fails``.
 """
 
 from __future__ import annotations
@@ -43,19 +47,33 @@ MATCH_FRACTION = 1e-3  # position match radius, as a fraction of the scene's ext
 
 @dataclass(frozen=True)
 class Finding:
-    """One problem: ``kind`` is ``loss`` (a baked channel did not survive) or ``health``; ``where`` names it."""
+    """One problem: ``kind`` is ``loss`` (a baked channel did not survive) or ``health``; ``where`` names it.
+
+    Health findings also say which ``problem`` (one of :data:`HEALTH`) and how many rows or triangles (``count``),
+    and where it comes from (``origin``: ``input``, ``downstream`` or ``unknown``); ``fails``: whether it fails the
+    check (every loss does; a health finding as the module docstring says)."""
 
     kind: str
     where: str
     message: str
+    problem: str | None = None
+    count: int = 0
+    origin: str = "downstream"
+    fails: bool = True
 
     @property
     def line(self) -> str:
         return f"{self.where}: {self.message}"
 
 
-def check_document(doc: Document, against: Document | None = None, tolerance: float = 2.0) -> dict[str, Any]:
-    """Check ``doc`` (see the module docstring); returns a JSON-able report with ``findings`` and ``ok``."""
+#: The health problems, by the name findings and the report's ``health`` totals use.
+HEALTH = ("zero_normals", "bad_positions", "degenerate_triangles")
+
+
+def check_document(doc: Document, against: Document | None = None, tolerance: float = 2.0,
+                   strict: bool = False) -> dict[str, Any]:
+    """Check ``doc`` (see the module docstring); returns a JSON-able report with ``findings``, ``health`` (totals of
+    each problem in ``doc`` and, with ``against``, in it) and ``ok`` (no finding fails; ``strict``: none at all)."""
     findings: list[Finding] = []
     notes: list[str] = []
     steps = doc.recorded_steps()
@@ -89,8 +107,21 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
         else:
             continue
         checked.append(name)
-    for prim in prims:
-        _health(prim, findings)
+    health = [f for prim in prims for f in _health(prim)]
+    totals = _totals(health)
+    baked_totals = None
+    if against is not None:
+        baked_totals = _totals([f for prim in against.primitives() if "POSITION" in prim.attributes
+                                and prim.vertex_count > 0 for f in _health(prim)])
+    for finding in health:
+        origin, message = "unknown", finding.message
+        if baked_totals is not None and totals[finding.problem] > baked_totals[finding.problem]:
+            origin = "downstream"
+            message += f" (the baked file had {baked_totals[finding.problem]} in all: a later tool made them)"
+        elif baked_totals is not None:
+            origin, message = "input", message + " (already in the baked file)"
+        findings.append(dataclasses.replace(finding, message=message, origin=origin,
+                                            fails=strict or origin == "downstream"))
     compared = None
     if against is not None:
         plans = [_plan(s) for s in (against.recorded_steps() or steps) if s.get("name") == "bake-outline-normals"]
@@ -104,8 +135,9 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
         "primitives": len(prims),
         "compared": compared,
         "notes": notes,
+        "health": {"file": totals, "baked": baked_totals},
         "findings": [dataclasses.asdict(f) | {"line": f.line} for f in findings],
-        "ok": not findings,
+        "ok": not any(f.fails for f in findings),
     }
 
 
@@ -228,18 +260,22 @@ def _check_ramp(doc: Document, step: dict[str, Any], findings: list[Finding]) ->
 
 
 # ------------------------------------------------------------------------------------------------ health
-def _health(prim: Primitive, findings: list[Finding]) -> None:
+def _health(prim: Primitive) -> list[Finding]:
+    """The health findings of one primitive (origin not yet known)."""
+    findings = []
     normals = prim.normals
     if normals is not None:
         lengths = np.linalg.norm(normals.astype(np.float64), axis=1)
         bad = ~np.isfinite(lengths) | (lengths < 1e-6)
         if bad.any():
-            findings.append(Finding("health", prim.label, f"{int(bad.sum())} NORMAL rows are zero or NaN"))
+            findings.append(Finding("health", prim.label, f"{int(bad.sum())} NORMAL rows are zero or NaN",
+                                    "zero_normals", int(bad.sum())))
     triangles = prim.triangles
     points = prim.attribute("POSITION").astype(np.float64).reshape(prim.vertex_count, -1)
     bad_points = int((~np.isfinite(points)).any(axis=1).sum())
     if bad_points:
-        findings.append(Finding("health", prim.label, f"{bad_points} POSITION rows are NaN or infinite"))
+        findings.append(Finding("health", prim.label, f"{bad_points} POSITION rows are NaN or infinite",
+                                "bad_positions", bad_points))
         points = np.nan_to_num(points, nan=0.0, posinf=0.0, neginf=0.0)
     repeated = (triangles[:, 0] == triangles[:, 1]) | (triangles[:, 1] == triangles[:, 2]) | (
         triangles[:, 0] == triangles[:, 2])
@@ -248,7 +284,13 @@ def _health(prim: Primitive, findings: list[Finding]) -> None:
     degenerate = int((repeated | (area == 0)).sum())
     if degenerate:
         findings.append(Finding("health", prim.label, f"{degenerate} degenerate triangles (repeated index or zero "
-                                "area)"))
+                                "area)", "degenerate_triangles", degenerate))
+    return findings
+
+
+def _totals(findings: list[Finding]) -> dict[str, int]:
+    """How many rows or triangles of each :data:`HEALTH` problem ``findings`` count, over the whole scene."""
+    return {problem: sum(f.count for f in findings if f.problem == problem) for problem in HEALTH}
 
 
 # ------------------------------------------------------------------------------------------------ against

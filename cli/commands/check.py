@@ -8,11 +8,13 @@ from pathlib import Path
 from typing import Any
 
 NAME = "check"
-SUMMARY = "check that the toon channels recorded in a file survived later tools (exit 1, one line per loss)"
+SUMMARY = ("check that the toon channels recorded in a file survived later tools (exit 1, one line per loss; mesh "
+           "health a later tool did not cause is only reported)")
 EXAMPLES = """
 toonprep check build/hero.glb
 toonprep check build/hero.glb --against hero.toon.glb
 toonprep check build/hero.glb --json > check.json
+toonprep check build/hero.glb --strict        # mesh health findings (degenerate triangles, ...) fail too
 """
 
 
@@ -22,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the file toonprep wrote: compare the outline normals with it by position")
     parser.add_argument("--tolerance", type=float, default=2.0, metavar="DEG",
                         help="largest angle between checked and baked outline normals with --against (default 2)")
+    parser.add_argument("--strict", action="store_true",
+                        help="fail (exit 1) on every finding, also mesh health problems the file already had "
+                             "(degenerate triangles, zero normals) and those whose origin is unknown")
     parser.add_argument("--allow-external", action="store_true", help="allow URIs outside the asset's folder")
 
 
@@ -34,13 +39,20 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         raise ToonprepError(f"--tolerance must be a positive angle in degrees, not {args.tolerance}")
     doc = load(args.input, allow_outside=args.allow_external)
     against = load(args.against, allow_outside=args.allow_external) if args.against is not None else None
-    report = check_document(doc, against, args.tolerance)
+    report = check_document(doc, against, args.tolerance, strict=args.strict)
     for note in doc.notes + report["notes"]:
         ui.detail(note)
     for finding in report["findings"]:  # the result itself: printed even with --quiet (stderr under --json)
-        print(finding["line"], file=sys.stderr if args.json else sys.stdout)
+        if finding["fails"]:
+            print(finding["line"], file=sys.stderr if args.json else sys.stdout)
+    for finding in report["findings"]:  # mesh health that does not fail: a warning (not with --quiet)
+        if not finding["fails"]:
+            ui.warn(f"{finding['line']} [mesh health, not a toon channel: --strict fails on it]")
     if report["ok"]:
-        ui.info(f"{args.input.name}: every recorded channel survived ({', '.join(report['checked']) or 'no steps'})")
+        warned = sum(not f["fails"] for f in report["findings"])
+        also = f"; {warned} mesh health warning(s)" if warned else ""
+        ui.info(f"{args.input.name}: every recorded channel survived "
+                f"({', '.join(report['checked']) or 'no steps'}){also}")
     if report["compared"] == []:
         ui.warn(f"{args.against.name} records no bake-outline-normals: no outline normals were compared")
     report["exit_status"] = 0 if report["ok"] else 1
