@@ -8,7 +8,7 @@ glTF-Validator on every output.
 
 from __future__ import annotations
 
-import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -64,7 +64,7 @@ def stroke_file(path, source, strokes):
 def check_valid(*pairs):
     reports = validator.validate_many([p for pair in pairs for p in pair])
     for before, after in pairs:
-        assert validator.new_issues(reports[before], reports[after]) == [], after.name
+        assert validator.new_issues(reports[before], reports[after], unused=True) == [], after.name
 
 
 # ----------------------------------------------------------------------------------------------------- the kernel
@@ -316,14 +316,17 @@ def test_entries_written_before_layers_had_places_still_stack(tmp_path):
     add_mesh(doc, "Ball", {"POSITION": positions, "NORMAL": positions}, faces)
     transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=2, factor=0.5))
     edit_normals.apply(doc, edit_normals.Options(operation="align", axis=(0, 1, 0), factor=0.5))
-    entries = doc.json["meshes"][0]["primitives"][0]["extras"]["toonprep"]
-    for entry in entries.values():
-        del entry["layer"]  # the old format: {"accessor": i}, ordered by the recorded steps
+    prim = doc.json["meshes"][0]["primitives"][0]
+    entries = prim["extras"]["toonprep"]
+    for key, entry in entries.items():  # the oldest format: {"accessor": i}, ordered by the recorded steps
+        entries[key] = {"accessor": prim["attributes"].pop(entry["attribute"])}
     before = _normals(doc).copy()
     assert [layer.key for layer in layers(doc.primitives()[0])] == ["transfer-normals", "edit-normals"]
     transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=2, factor=0.5))
     assert _normals(doc).tobytes() == before.tobytes()
-    assert json.dumps(entries, sort_keys=True).count('"accessor"') == 2
+    assert entries == {"transfer-normals": {"attribute": "_TOONPREP_NORMAL_START_0", "layer": 0},
+                       "edit-normals": {"attribute": "_TOONPREP_NORMAL_START_1", "layer": 1}}  # migrated
+    assert prim["attributes"]["_TOONPREP_NORMAL_START_0"] == 1  # the original NORMAL
 
 
 @pytest.mark.parametrize("entry", [{"layer": 0}, {"accessor": "x"}, {"accessor": 999}, {"accessor": True}, "edit"])
@@ -381,3 +384,156 @@ def test_named_transfers_stack_on_the_command_line(tmp_path):
     steps = [(s["name"], s.get("id"), s["options"]["proxy"]) for s in load(again).recorded_steps()]
     assert steps == [("transfer-normals", "body", "smoothed:20"), ("transfer-normals", "face", "sphere")]
     check_valid((source, again))
+
+
+# ------------------------------------------------------------------------------------------- where starts live
+START = "_TOONPREP_NORMAL_START_"
+REFERENCES = Path(__file__).resolve().parent / "references" / "layers_v1"
+
+
+def starts_of(path):
+    """{mesh name: {attribute: accessor}} of the start attributes, and every layer entry's record."""
+    doc = load(path)
+    meshes = {m.get("name", str(i)): m["primitives"][0] for i, m in enumerate(doc.json["meshes"])}
+    attributes = {name: {k: v for k, v in p["attributes"].items() if k.startswith(START)} for name, p in meshes.items()}
+    entries = {name: p.get("extras", {}).get("toonprep", {}) for name, p in meshes.items()}
+    return attributes, entries
+
+
+def test_layer_starts_are_vertex_attributes_shared_where_equal_and_gone_with_the_last_layer(tmp_path):
+    """Box.glb: a no-op edit (its start is NORMAL itself), then paint: both starts name the input's NORMAL accessor
+    (nothing stored twice), the validator reports nothing unused; taking both layers out gives the input's bytes."""
+    source = model("Box.glb")
+    edited, painted = tmp_path / "edited.glb", tmp_path / "painted.glb"
+    run("edit-normals", source, "-o", edited, "radial", "--keep-sharp")
+    original = load(source).json["meshes"][0]["primitives"][0]["attributes"]
+    attributes, entries = starts_of(edited)
+    assert attributes == {"Mesh": {f"{START}0": original["NORMAL"]}}
+    assert load(edited).json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] == original["NORMAL"]  # shared
+    assert entries["Mesh"] == {"edit-normals": {"attribute": f"{START}0", "layer": 0}}
+
+    def strokes(session):
+        corner = tuple(session.positions[np.argmax(session.positions.sum(axis=1))])
+        return [Stroke(Brush("toward", 0.3, 1.0, (0.0, 1.0, 0.0)), (corner,))]
+
+    run("paint", edited, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", edited, strokes))
+    attributes, entries = starts_of(painted)
+    assert attributes == {"Mesh": {f"{START}0": original["NORMAL"], f"{START}1": original["NORMAL"]}}
+    assert len(load(painted).json["accessors"]) == len(load(source).json["accessors"]) + 1  # the painted NORMAL
+    assert entries["Mesh"]["paint"] == {"attribute": f"{START}1", "layer": 1}
+    check_valid((source, edited), (source, painted))
+    # Every layer out again (the paint goes when its layer is removed): the input, byte for byte.
+    doc = load(painted)
+    for key in ("paint", "edit-normals"):
+        from toonprep.steps.normal_layers import write_layer
+
+        write_layer(doc.primitives()[0], key, None)
+    for step in ("paint", "edit-normals"):
+        doc.unrecord_step(step)
+    out = tmp_path / "back.glb"
+    doc.save(out)
+    assert out.read_bytes() == source.read_bytes()
+
+
+def test_a_file_written_by_the_previous_format_reruns_and_is_migrated(tmp_path):
+    """tests/references/layers_v1/old.glb was written by toonprep 0815693 (starts named by accessor in extras, the
+    validator says UNUSED_OBJECT x3): a rerun of its bottom layer gives the NORMAL a file written now gives, and
+    the output names its starts as attributes, with nothing unused; a mask-only paint session migrates it too."""
+    old, source = REFERENCES / "old.glb", REFERENCES / "input.glb"
+    reports = validator.validate_many([source, old])
+    assert sum(i["code"] == "UNUSED_OBJECT" for i in reports[old]["issues"]) == 3  # the old format's starts
+    transfer = ["--proxy", "sphere", "--center", "0,0,0", "--radius", "1"]
+    rerun, fresh, fresh_rerun = tmp_path / "rerun.glb", tmp_path / "fresh.glb", tmp_path / "fresh_rerun.glb"
+    run("transfer-normals", old, "-o", rerun, *transfer, "--factor", "0.3")
+    # The same history, written by this version: transfer, edit --as up (Head), the same paint stroke.
+    doc = load(source)
+    transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=1, factor=0.6))
+    edit_normals.apply(doc, edit_normals.Options(operation="align", axis=(0, 1, 0), factor=0.4, mesh=("Head",),
+                                                 id="up"))
+    session = PaintSession(doc)
+    session.apply(Stroke(Brush("toward", 0.6, 1.0, (1.0, 0.0, 0.0)), ((0.0, 1.0, 0.0),)))
+    session.write()
+    doc.save(fresh)
+    for mesh in (0, 1):
+        assert normals(fresh, mesh).tobytes() == normals(old, mesh).tobytes()  # the old file holds the same edits
+    run("transfer-normals", fresh, "-o", fresh_rerun, *transfer, "--factor", "0.3")
+    for mesh in (0, 1):
+        assert normals(rerun, mesh).tobytes() == normals(fresh_rerun, mesh).tobytes()
+        assert (normals(rerun, mesh) != normals(old, mesh)).any()
+    assert starts_of(rerun) == starts_of(fresh_rerun)
+    attributes, entries = starts_of(rerun)
+    assert list(attributes["Head"]) == [f"{START}0", f"{START}1", f"{START}2"] and attributes["Bare"] == {}
+    assert entries["Bare"] == {"transfer-normals": {"accessor": None, "layer": 0}}  # it had no NORMAL
+    # A paint session that paints only a mask changes no normal and migrates the file all the same.
+    masked = tmp_path / "masked.glb"
+    strokes = stroke_file(tmp_path / "mask.json", old, lambda s: [
+        Stroke(Brush("mask", 0.5, 1.0, channel="_WIDTH", value=0.5), ((0.0, 1.0, 0.0),))])
+    run("paint", old, "-o", masked, "--strokes", strokes)
+    for mesh in (0, 1):
+        assert normals(masked, mesh).tobytes() == normals(old, mesh).tobytes()
+    assert starts_of(masked)[0]["Head"].keys() == attributes["Head"].keys()
+    reports = validator.validate_many([source, rerun, masked])
+    for out in (rerun, masked):
+        assert validator.new_issues(reports[source], reports[out], unused=True) == [], out.name
+
+
+def test_a_tool_that_drops_the_start_attributes_leaves_a_rerun_working_with_one_warning(tmp_path, capsys):
+    """gltfpack (1.3, also with -kv) drops custom attributes; with -ke it keeps the layer entries. A rerun of the
+    bottom layer then starts from the current NORMAL (one warning line): the NORMAL of the same edit run fresh on
+    the packed file without toonprep's records, and the output has its start attributes again."""
+    import downstream
+
+    source = model("Duck.glb")
+    edited, painted, packed = tmp_path / "edited.glb", tmp_path / "painted.glb", tmp_path / "packed.glb"
+    run("edit-normals", source, "-o", edited, "align", "0,1,0", "--factor", "0.3", "--as", "up")
+
+    def strokes(session):
+        tail = tuple(session.positions[np.argmin(session.positions[:, 0])])
+        return [Stroke(Brush("toward", 0.2 * session.bound_radius, 0.9, (0.0, 0.0, 1.0)), (tail,))]
+
+    run("paint", edited, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", edited, strokes))
+    printed = downstream.gltfpack(painted, packed, "-ke", "-noq")
+    assert f"ignoring custom attribute {START}0" in printed
+    attributes, entries = starts_of(packed)
+    assert all(not a for a in attributes.values()) and any(entries.values())  # entries kept, attributes gone
+    rerun = tmp_path / "rerun.glb"
+    capsys.readouterr()
+    assert main(["edit-normals", str(packed), "-o", str(rerun), "align", "0,1,0", "--factor", "0.6", "--as", "up"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    lost = [line for line in err if "lost the normals they start from" in line]
+    assert len(lost) == 1 and lost[0].startswith("toonprep: warning: 2 normal layer(s)"), err
+    bare = load(packed)
+    for mesh in bare.json["meshes"]:
+        for prim in mesh["primitives"]:
+            prim.pop("extras", None)
+    bare.unrecord_step("edit-normals")
+    bare.unrecord_step("paint")
+    stripped, fresh = tmp_path / "stripped.glb", tmp_path / "fresh.glb"
+    bare.save(stripped)
+    run("edit-normals", stripped, "-o", fresh, "align", "0,1,0", "--factor", "0.6", "--as", "up")
+    assert normals(rerun).tobytes() == normals(fresh).tobytes()
+    again, _ = starts_of(rerun)
+    assert [list(a) for a in again.values() if a] == [[f"{START}0", f"{START}1"]]
+    reports = validator.validate_many([packed, rerun])
+    assert validator.new_issues(reports[packed], reports[rerun], unused=True) == []
+
+
+def test_start_attributes_survive_a_gltf_transform_copy(tmp_path):
+    """glTF-Transform keeps custom attributes and extras (it renumbers accessors, which broke the old format's
+    accessor numbers in extras): a rerun on its copy gives the rerun's NORMAL on the original, with no warning."""
+    import downstream
+
+    source = model("LeePerrySmith.glb")
+    edited, painted, copied = tmp_path / "edited.glb", tmp_path / "painted.glb", tmp_path / "copied.glb"
+    run("edit-normals", source, "-o", edited, "smooth", "3", "--as", "soft")
+
+    def strokes(session):
+        top = tuple(session.positions[np.argmax(session.positions[:, 1])])
+        return [Stroke(Brush("toward", 0.2 * session.bound_radius, 0.9, (1.0, 0.0, 0.0)), (top,))]
+
+    run("paint", edited, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", edited, strokes))
+    downstream.gltf_transform_copy(painted, copied)
+    a, b = tmp_path / "a.glb", tmp_path / "b.glb"
+    run("edit-normals", painted, "-o", a, "smooth", "1", "--as", "soft")
+    assert main(["edit-normals", str(copied), "-o", str(b), "smooth", "1", "--as", "soft", "-q"]) == 0
+    assert normals(a).tobytes() == normals(b).tobytes() and (normals(a) != normals(painted)).any()

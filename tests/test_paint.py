@@ -263,7 +263,7 @@ def test_mask_paint_writes_alpha_and_keeps_stored_colours(tmp_path):
     assert report["primitives"][0]["channels"] == {"COLOR_0": int((w > 0).sum())}
     assert report["primitives"][0]["normals"] == 0 and "NORMAL" in prim.attributes
     reports = validator.validate_many([path, out])
-    assert validator.new_issues(reports[path], reports[out]) == []
+    assert validator.new_issues(reports[path], reports[out], unused=True) == []
 
 
 def test_mask_into_new_color_and_custom_attribute(tmp_path):
@@ -284,7 +284,7 @@ def test_mask_into_new_color_and_custom_attribute(tmp_path):
     np.testing.assert_array_equal(colors[:, [0, 2, 3]], 1.0)
     np.testing.assert_allclose(colors[:, 1], 1.0 - w, atol=1e-7)
     np.testing.assert_allclose(prim.attribute("_OUTLINE_WIDTH"), (1.0 - w) + 0.5 * w, atol=1e-7)
-    assert validator.new_issues(None, validator.validate(out)) == []
+    assert validator.new_issues(None, validator.validate(out), unused=True) == []
 
 
 def trs_node():
@@ -319,7 +319,7 @@ def test_saved_normals_are_object_space_under_rotation_and_scale(tmp_path):
     assert far.sum() > 100 and np.array_equal(painted[far], stored[far])
     np.testing.assert_allclose(back, session.normals, atol=1e-6)  # every vertex, painted or not
     reports = validator.validate_many([path, out])
-    assert validator.new_issues(reports[path], reports[out]) == []
+    assert validator.new_issues(reports[path], reports[out], unused=True) == []
 
 
 def test_instanced_mesh_copies_follow_each_other(tmp_path):
@@ -471,6 +471,10 @@ def test_corpus_models_paint_validate_and_keep_everything_else(tmp_path):
     reports = validator.validate_many([*outputs, *outputs.values()])
     for source, out in outputs.items():
         assert validator.new_issues(reports[source], reports[out]) == [], source.name
+        unused = [{i["pointer"] for i in reports[f]["issues"] if i["code"] == "UNUSED_OBJECT"} for f in (source, out)]
+        colours = {f"/accessors/{a}" for prim in load(source).primitives(False)  # input accessors keep their number
+                   for name, a in prim.attributes.items() if name.startswith("COLOR_")}
+        assert unused[1] - unused[0] <= colours, source.name  # no layer start; a mask over real colours leaves those
         before, after = load(source), load(out)
         for key in ("nodes", "skins", "animations", "materials", "textures", "samplers", "scenes"):
             assert before.json.get(key) == after.json.get(key), (source.name, key)

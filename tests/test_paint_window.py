@@ -71,10 +71,7 @@ def test_a_fast_stroke_autosaves_without_gaps_and_q_saves_what_replays(xserver, 
     assert replay.read_bytes() == out.read_bytes()
     report = validator.validate_many([out])[out]
     assert report["errors"] == 0 and report["warnings"] == 0
-    starts = {entry["accessor"] for prim in load(out).primitives(False)
-              for entry in prim.toonprep_extras().values() if isinstance(entry, dict) and "accessor" in entry}
-    unused = {int(i["pointer"].split("/")[-1]) for i in report["issues"] if i["code"] == "UNUSED_OBJECT"}
-    assert unused <= starts  # only the normals a layer starts from (toonprep.steps.normal_layers) are unreferenced
+    assert [i for i in report["issues"] if i["code"] == "UNUSED_OBJECT"] == []  # layer starts are vertex attributes
 
 
 def test_ctrl_c_keeps_the_finished_strokes_and_the_next_start_offers_them(xserver, tmp_path):  # noqa: F811

@@ -399,7 +399,7 @@ def test_corpus_validates_with_no_new_issues(models_dir, tmp_path):
         assert main(["edit-normals", str(out), "smooth", "3", "-o", str(edited), "-q", "--factor", "0.5"]) == 0
         pairs += [(source, out), (source, edited)]
     reports = validator.validate_many(sorted({p for pair in pairs for p in pair}))
-    failures = {out.name: validator.new_issues(reports[src], reports[out]) for src, out in pairs}
+    failures = {out.name: validator.new_issues(reports[src], reports[out], unused=True) for src, out in pairs}
     assert {name: issues for name, issues in failures.items() if issues} == {}
 
 

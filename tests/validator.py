@@ -52,13 +52,16 @@ def validate(path: Path) -> dict:
     return validate_many([Path(path)])[Path(path)]
 
 
-def problems(report: dict) -> Counter:
-    """Errors and warnings (severity 0 and 1) of a report, counted by code."""
-    return Counter(issue["code"] for issue in report["issues"] if issue["severity"] <= 1)
+def problems(report: dict, unused: bool = False) -> Counter:
+    """Errors and warnings (severity 0 and 1) of a report, counted by code; ``unused``: also the objects it reports
+    as unused (``UNUSED_OBJECT``, information level)."""
+    return Counter(issue["code"] for issue in report["issues"]
+                   if issue["severity"] <= 1 or unused and issue["code"] == "UNUSED_OBJECT")
 
 
-def new_issues(before: dict | None, after: dict) -> list[str]:
-    """Error/warning codes that ``after`` has more often than ``before`` (None = a file with no issues)."""
-    had = problems(before) if before is not None else Counter()
-    now = problems(after)
+def new_issues(before: dict | None, after: dict, unused: bool = False) -> list[str]:
+    """Error/warning codes (``unused``: and UNUSED_OBJECT) that ``after`` has more often than ``before`` (None = a
+    file with no issues)."""
+    had = problems(before, unused) if before is not None else Counter()
+    now = problems(after, unused)
     return sorted(f"{code} x{now[code] - had[code]}" for code in now if now[code] > had[code])

@@ -2,11 +2,23 @@
 
 Every step that writes a primitive's lighting normals is a layer: ``transfer-normals``, ``edit-normals`` and a
 ``paint`` session. Each instance has a key: the step's name, or ``STEP:ID`` for a named instance (``--as ID``,
-``id = "ID"`` in a pipeline), and paint's later layers ``paint:2``, ``paint:3``, ... A layer is recorded in
-``primitive.extras.toonprep[KEY] = {"accessor": i, "layer": n}``: ``i`` the NORMAL accessor the layer *starts from*
-(``null`` for the bottom layer of a primitive that had no NORMAL: its angle-weighted vertex normals stand in) and
-``n`` its place in the stack (ascending). Layer k's result is layer k+1's start; the top layer's result is NORMAL.
-Entries written before layers had places (``{"accessor": i}`` alone) are ordered as the file's recorded steps.
+``id = "ID"`` in a pipeline), and paint's later layers ``paint:2``, ``paint:3``, ... Layer k's result is layer k+1's
+start; the top layer's result is NORMAL.
+
+Where a layer starts is kept as a vertex attribute of the primitive, ``_TOONPREP_NORMAL_START_k`` for the layer at
+place k of the stack (0 the bottom), so that the file has no unused accessor and the starts travel with the
+vertices through tools that reorder or split them. A start equal to NORMAL (or to another layer's start) names the
+same accessor: nothing is stored twice. The layer is recorded in
+``primitive.extras.toonprep[KEY] = {"attribute": "_TOONPREP_NORMAL_START_k", "layer": k}``; the bottom layer of a
+primitive that had no NORMAL has ``{"accessor": null, "layer": 0}`` and no attribute (its angle-weighted vertex
+normals stand in). Morph targets get no start attributes: a layer edits the base NORMAL only and leaves the NORMAL
+morph deltas as they are, so there is nothing of theirs to keep.
+
+Older toonprep versions named the start accessor in the entry itself (``{"accessor": i, "layer": n}``, and before
+that ``{"accessor": i}`` alone, ordered as the file's recorded steps). Those files read and rerun as before, and any
+layer write moves every primitive of the document to the attribute form (:func:`migrate`). Where the entry names an
+attribute the primitive does not have any more (a tool dropped it, e.g. gltfpack without ``-kv``), the layer starts
+from the current NORMAL, with one warning: a rerun then stacks on the edits above it instead of replacing its own.
 
 :func:`write_layer` makes new normals a layer's result:
 
@@ -15,12 +27,14 @@ Entries written before layers had places (``{"accessor": i}`` alone) are ordered
 * an existing key is recomputed from its own start (the caller's business) and every layer above it is *re-applied*
   in order by :func:`reapply`: what a later layer did is carried onto its new start instead of being lost;
 * ``None`` removes the layer (it changes nothing any more) and the layers above are re-applied to its start; the
-  primitive's NORMAL comes back bit for bit when no layer is left.
+  primitive's NORMAL comes back bit for bit, and its start attributes go, when no layer is left.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,12 +43,16 @@ import numpy as np
 from toonprep.errors import require
 from toonprep.geometry.lazy_jit import njit
 from toonprep.geometry.normals import vertex_normals
-from toonprep.gltf import Primitive
+from toonprep.gltf import Document, Primitive
 from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
+from toonprep.gltf.primitives import iter_primitives
 
 LAYER_STEPS = ("transfer-normals", "edit-normals", "paint")
 PAINT = "paint"
 _UNWRITTEN = -1  # normals computed here that no accessor holds yet
+#: The vertex attribute that holds the start of the layer at place k: START_ATTRIBUTE + str(k).
+START_ATTRIBUTE = "_TOONPREP_NORMAL_START_"
+_START_NAME = re.compile(re.escape(START_ATTRIBUTE) + r"(0|[1-9][0-9]*)")
 
 
 @dataclass(frozen=True)
@@ -52,15 +70,24 @@ def layer_key(step: str, instance: str | None) -> str:
 
 
 def layers(prim: Primitive) -> list[Layer]:
-    """The primitive's normal layers, bottom first."""
+    """The primitive's normal layers, bottom first (a start attribute another tool dropped is taken over first:
+    see the module docstring)."""
     entries = _entries(prim)
+    if any(_dropped(prim, entry) for entry in entries.values()):
+        _adopt_dropped_starts(prim.doc)
     recorded = [s.get("name") for s in prim.doc.recorded_steps() if isinstance(s, dict)]
     found = []
     for key, entry in entries.items():
         step = key.partition(":")[0]
         if step not in LAYER_STEPS:
             continue
-        start = entry.get("accessor", _UNWRITTEN) if isinstance(entry, dict) else _UNWRITTEN
+        if isinstance(entry, dict) and "accessor" not in entry and "attribute" in entry:
+            name = entry["attribute"]
+            require(isinstance(name, str) and _START_NAME.fullmatch(name) is not None and name in prim.attributes,
+                    f"{prim.label}: malformed toonprep normal layer {key!r} (extras.toonprep)")
+            start = prim.attributes[name]
+        else:
+            start = entry.get("accessor", _UNWRITTEN) if isinstance(entry, dict) else _UNWRITTEN
         require(start is None or (isinstance(start, int) and not isinstance(start, bool) and start >= 0),
                 f"{prim.label}: malformed toonprep normal layer {key!r} (extras.toonprep)")
         place = entry.get("layer")
@@ -107,7 +134,17 @@ def paint_key(prim: Primitive) -> str:
 
 def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
     """Make ``result`` ((n,3) float32, object space) layer ``key``'s result, or remove the layer (None); re-apply
-    the layers above it and write NORMAL (see the module docstring)."""
+    the layers above it, write NORMAL and the start attributes (see the module docstring); every other primitive of
+    the document written by an older toonprep gets its starts as attributes too (:func:`migrate`)."""
+    _write_layer(prim, key, result)
+    _store_starts(prim)
+    _drop_empty_extras(prim)
+    migrate(prim.doc)
+
+
+def _write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
+    """:func:`write_layer` with the starts it changes named by accessor in the entries (``_store_starts`` turns
+    them into attributes)."""
     stack = layers(prim)
     index = next((i for i, layer in enumerate(stack) if layer.key == key), None)
     if index is None:
@@ -131,16 +168,14 @@ def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
     above = stack[index + 1 :]
     for j, upper in enumerate(above):
         if accessor == upper.start:
-            _drop_empty_extras(prim)
             return  # this layer starts where it did: it and everything above are unchanged
         old_start = read_normals(prim, upper.start)
         if current.tobytes() == old_start.tobytes():
-            _drop_empty_extras(prim)
             return
         old_result = read_normals(prim, above[j + 1].start if j + 1 < len(above) else prim.attributes.get("NORMAL"))
         if accessor == _UNWRITTEN:
             accessor = prim.doc.add_accessor(current, target=TARGET_ARRAY_BUFFER)
-        entries[upper.key]["accessor"] = accessor
+        entries[upper.key] = {"accessor": accessor, "layer": upper.place}
         current, accessor = reapply(old_start, old_result, current), _UNWRITTEN
     if accessor == _UNWRITTEN:
         prim.set_attribute("NORMAL", current)
@@ -150,7 +185,60 @@ def write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
         prim.set_attribute("NORMAL", current)
     else:
         prim.attributes["NORMAL"] = accessor
-    _drop_empty_extras(prim)
+
+
+def migrate(doc: Document) -> None:
+    """Give every primitive whose layer entries name their start accessor (files of older toonprep versions) its
+    starts as vertex attributes; the entries name the attributes then. Primitives in the current form are left as
+    they are."""
+    for prim in iter_primitives(doc, triangles_only=False):
+        entries = _entries(prim)
+        if any(isinstance(entry, dict) and isinstance(entry.get("accessor"), int) for key, entry in entries.items()
+               if key.partition(":")[0] in LAYER_STEPS):
+            _store_starts(prim)
+
+
+def _store_starts(prim: Primitive) -> None:
+    """Rewrite the primitive's layer entries and start attributes from its stack: the layer at place k (renumbered
+    0, 1, ...) gets ``{"attribute": START_ATTRIBUTE + k, "layer": k}`` and that attribute names its start accessor;
+    a computed start (None) keeps ``{"accessor": null}``. Start attributes of no layer are removed."""
+    stack = layers(prim)
+    for name in [name for name in prim.attributes if _START_NAME.fullmatch(name)]:
+        del prim.attributes[name]
+    entries = _entries(prim)
+    for place, layer in enumerate(stack):
+        if layer.start is None:
+            entries[layer.key] = {"accessor": None, "layer": place}
+            continue
+        name = f"{START_ATTRIBUTE}{place}"
+        prim.attributes[name] = layer.start
+        entries[layer.key] = {"attribute": name, "layer": place}
+
+
+def _dropped(prim: Primitive, entry: Any) -> bool:
+    """Whether a layer entry names a start attribute the primitive does not have."""
+    return (isinstance(entry, dict) and "accessor" not in entry and isinstance(entry.get("attribute"), str)
+            and _START_NAME.fullmatch(entry["attribute"]) is not None and entry["attribute"] not in prim.attributes)
+
+
+def _adopt_dropped_starts(doc: Document) -> None:
+    """Every layer whose start attribute is gone starts from the primitive's current NORMAL from now on (the
+    angle-weighted vertex normals where it has none); one warning for the document."""
+    lost, where = 0, []
+    for prim in iter_primitives(doc, triangles_only=False):
+        entries = _entries(prim)
+        missing = [key for key, entry in entries.items() if _dropped(prim, entry)]
+        for key in missing:
+            if "NORMAL" in prim.attributes:
+                prim.attributes[entries[key]["attribute"]] = prim.attributes["NORMAL"]
+            else:
+                entries[key] = {"accessor": None, "layer": entries[key].get("layer")}
+        lost += len(missing)
+        where += [prim.label] if missing else []
+    if lost:
+        warnings.warn(f"{lost} normal layer(s) on {', '.join(where)} lost the normals they start from (attribute "
+                      f"{START_ATTRIBUTE}k dropped by another tool?): they start from the current NORMAL, so a rerun "
+                      "stacks on the later edits instead of replacing its own", stacklevel=2)
 
 
 def _stands_on_normal(prim: Primitive) -> bool:
