@@ -213,6 +213,8 @@ def _primitive_item(doc, prim, outline, weights, embedded_ramps, images, notes) 
         if uvs is None:
             texture = None
     masks, mask_set = baked_masks(prim)
+    if mask_set is not None and mask_set == source.attribute:  # the outline's own COLOR set (both bakes share it):
+        masks = None  # its alpha, the width both write, counts once as the outline's; its rgb is the outline normal
     colors = prim.attribute("COLOR_0") if source.attribute != "COLOR_0" and mask_set != "COLOR_0" else None
     ramp = _embedded_ramp(doc, material, images, notes) if embedded_ramps else None
     triangles = prim.triangles

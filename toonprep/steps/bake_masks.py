@@ -26,9 +26,12 @@ VEC4 with alpha 1).
 
 Safety (the rules of bake-outline-normals): a component holds data unless the set is absent or constant white, an
 earlier bake-masks wrote it, or ``toonprep paint`` created the set and did not paint it; writing a component that
-holds data (vertex colours, a mask paint painted, bake-outline-normals' channel) needs ``overwrite``. The set as it
+holds data (vertex colours, a mask paint painted, bake-outline-normals' outline normal) needs ``overwrite``; the
+alpha of bake-outline-normals' COLOR target is a width, which the width mask may take
+(:mod:`toonprep.steps.channel_safety`: the two bakes share a set's alpha, in either order). The set as it
 was before the first bake is kept in ``primitive.extras.toonprep["masks.original.COLOR_N"]`` (the same accessor,
-no copy) and put back by :func:`remove` or when a later bake writes another set. What the bake wrote is recorded in
+no copy) and put back by :func:`remove` or when a later bake writes another set (under a later outline bake, :func:`remove`
+puts the alpha back and hands the outline bake the set as it was, so it gives back the input when removed too). What the bake wrote is recorded in
 ``primitive.extras.toonprep.masks`` = ``{"channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a",
 "accessor": k}`` (k: the set's values as baked: the set's own accessor, or a copy where vertices painted since keep
 their paint); a mask an earlier bake wrote and this one does not stays recorded. The previewer reads it.
@@ -57,10 +60,12 @@ from toonprep.steps.channel_safety import (
     MASKS_RECORD,
     describe_data,
     insert_key,
+    masks_original_to_outline,
     masks_record,
     neutral_set,
     outline_channels,
     painted_mask,
+    release_entries,
     toonprep_entry,
 )
 
@@ -261,16 +266,23 @@ def _original(prim: Primitive, channel: str) -> dict[str, Any] | None:
     return None
 
 
-def _occupied(prim: Primitive, channel: str, component: int) -> str | None:
-    """What component ``component`` of ``channel`` holds that needs ``overwrite``; None when it is free."""
+def _occupied(prim: Primitive, channel: str, component: int, mask_name: str) -> str | None:
+    """What component ``component`` of ``channel`` holds that needs ``overwrite`` to take mask ``mask_name``
+    (``offset``/``width``); None when it is free."""
     name = "rgba"[component]
     record = masks_record(prim)
     ours = record is not None and record["channel"] == channel
+    outline = channel in prim.attributes and channel in outline_channels(prim)
+    if outline and not (mask_name == "width" and name == "a"):  # bake-outline-normals' set shares only its width
+        return (f"bake-outline-normals' outline {'width' if name == 'a' else 'normal (rgb)'}; the set's alpha can "
+                f"take the width mask alone")
     if ours and name in record["components"]:
         return None  # an earlier bake-masks wrote it (paint over it is layered, see _store)
     mask = painted_mask(prim, channel)
     if mask is not None and name in str(mask.get("components", "")):
         return f"a mask toonprep paint painted ({channel}.{name})"
+    if outline:
+        return None  # the outline width bake-outline-normals wrote in alpha: the width mask takes its place
     if ours:
         original = _original(prim, channel)
         if original is None:
@@ -279,8 +291,6 @@ def _occupied(prim: Primitive, channel: str, component: int) -> str | None:
     else:
         if channel not in prim.attributes:
             return None
-        if channel in outline_channels(prim):
-            return "bake-outline-normals' outline normal (rgb) and width (a)"
         if mask is not None and mask.get("created") is True:
             return None  # paint made the set and did not paint this component
         values = prim.attribute(channel)
@@ -305,7 +315,7 @@ def _check(prim: Primitive, plan: Plan, options: Options) -> None:
     if options.overwrite:
         return
     for mask, component in plan.components.items():
-        held = _occupied(prim, channel, component)
+        held = _occupied(prim, channel, component, mask)
         if held is not None:
             raise ToonprepError(f"{prim.label}: {channel}.{'rgba'[component]} ({mask} mask) already holds {held}; "
                                 f"pass --overwrite to replace it (the set is kept in the file and comes back with "
@@ -420,20 +430,24 @@ def _unbake(prim: Primitive) -> int:
     record = masks_record(prim)
     channel, n = record["channel"], prim.vertex_count
     original = _original(prim, channel)
-    owned = prim.toonprep_extras()
     kept = 0
     if channel in prim.attributes:
+        shared = channel in outline_channels(prim)  # bake-outline-normals wrote the set since: its rgb is theirs
         current = _rgba(prim.attribute(channel), n)
         baked = _rgba(prim.doc.read_accessor(record["accessor"]), n)
         before = _rgba(prim.doc.read_accessor(original["accessor"]), n) if original else np.ones((n, 4))
         painted = np.zeros(n, bool)
         values = current.copy()
-        for c in ("rgba".index(k) for k in record["components"]):
+        for c in ("rgba".index(k) for k in record["components"] if not shared or k == record.get("width") == "a"):
             changed = current[:, c] != baked[:, c]
             painted |= changed
             values[:, c] = np.where(changed, current[:, c], before[:, c])
         kept = int(painted.sum())
-        if kept:
+        if shared:  # the width goes back to the alpha before the masks; the outline bake keeps the set before them
+            if not np.array_equal(values, current):
+                _write(prim, channel, values, _encoding(prim, channel, Options()))
+            masks_original_to_outline(prim, channel, original["accessor"] if original else None)
+        elif kept:
             _write(prim, channel, values, _encoding(prim, channel, Options()))
         elif original is not None:
             insert_key(prim.attributes, original["position"], channel, original["accessor"])
@@ -441,12 +455,7 @@ def _unbake(prim: Primitive) -> int:
             prim.remove_attribute(channel)
             if f"COLOR_{_set_number(channel) + 1}" in prim.attributes:
                 neutral_set(prim, channel)  # sets stay contiguous
-    for key in (RECORD, _ORIGINAL + channel):
-        owned.pop(key, None)
-    if not owned:
-        del prim.json["extras"]["toonprep"]
-        if not prim.json["extras"] and record.get("extras_created") is True:
-            del prim.json["extras"]
+    release_entries(prim, [RECORD, _ORIGINAL + channel], record.get("extras_created") is True)
     return kept
 
 

@@ -27,7 +27,8 @@ Storage (``target``; defaults per target in parentheses; :data:`DECODE` gives ea
 * ``tangent``: TANGENT.xyz = outline normal (object space), w kept from an existing TANGENT, else 1.
 * ``color[:N]``: COLOR_N VEC4 (unorm8; or unorm16, float): ``rgb = n * 0.5 + 0.5`` in tangent space (or object),
   alpha = ``width`` (a constant, or copied from a channel); without one, the alpha where it holds a width toonprep
-  knows (an earlier bake's, or a mask ``toonprep paint`` recorded in ``extras.toonprep.paint_masks``), else the
+  knows (an earlier bake's, bake-masks' width mask, or a mask ``toonprep paint`` recorded in
+  ``extras.toonprep.paint_masks``), else the
   preset's width (``liltoon``: 1), else the existing alpha, else 1.
 * ``uv[:N]``: TEXCOORD_N octahedral (float ``[-1, 1]``, or unorm16 ``[0, 1]`` read as ``e * 2 - 1``), tangent space
   (or object).
@@ -52,7 +53,9 @@ multiplied in would compound on every re-bake that keeps the alpha). Morph targe
 Safety: a channel that holds data toonprep did not write is replaced only with ``overwrite`` (``next_free`` stores
 COLOR/TEXCOORD outline normals in the next free set instead); so is TANGENT for the ``tangent`` target when the
 material has a normal texture. A COLOR set that is constant white (exporters' default) or that ``toonprep paint``
-created for a width mask holds no such data. Nothing is lost for good: the replaced channel (its accessor and its
+created for a width mask holds no such data, nor a set that holds only masks toonprep wrote (bake-masks', white
+elsewhere: :func:`toonprep.steps.channel_safety.holds_only_masks`; its width in alpha is kept, a bake-masks mask in
+rgb is replaced and the report says so). Nothing is lost for good: the replaced channel (its accessor and its
 morph deltas, untouched) is kept in ``primitive.extras.toonprep["outline_normals.original.CHANNEL"]`` (and
 ``...CHANNEL.target.T``) and put back, at its place among the attributes, when a later bake no longer writes that
 channel, or by :func:`remove`. What a run wrote is listed in ``primitive.extras.toonprep.outline_normals``; a rerun
@@ -78,7 +81,16 @@ from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals,
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
-from toonprep.steps.channel_safety import describe_data, insert_key, neutral_set, painted_mask
+from toonprep.steps.channel_safety import (
+    describe_data,
+    holds_only_masks,
+    insert_key,
+    masks_width_in_alpha,
+    neutral_set,
+    painted_mask,
+    release_entries,
+    superseded_masks,
+)
 
 NAME = "bake-outline-normals"
 RECORD = "outline_normals"
@@ -375,13 +387,13 @@ def _unbake(prim: Primitive, prune: bool = True) -> tuple[list[str], list[str]]:
     neutral = _gaps(prim.attributes)
     for name in neutral:
         neutral_set(prim, name)
-    owned = prim.toonprep_extras()
-    for key in [RECORD, _GENERATED_NORMAL, *kept]:
-        owned.pop(key, None)
-    if prune and not owned:
-        del prim.json["extras"]["toonprep"]
-        if not prim.json["extras"] and record.get("extras_created") is True:
-            del prim.json["extras"]
+    keys = [RECORD, _GENERATED_NORMAL, *kept]
+    if prune:
+        release_entries(prim, keys, record.get("extras_created") is True)
+    else:
+        owned = prim.toonprep_extras()
+        for key in keys:
+            owned.pop(key, None)
     return restored, neutral
 
 
@@ -425,6 +437,10 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
             raise ToonprepError(f"{prim.label}: {channel} already holds {occupant}; pass --overwrite to replace it "
                                 f"(it is kept in the file and comes back when the bake is redone elsewhere), or "
                                 f"choose another target")
+    superseded = superseded_masks(prim, channel, plan.width is None) if plan.target == "color" else []
+    if superseded and channel not in ours:
+        job.notes.append(f"{channel} held bake-masks' {' and '.join(superseded)} mask: replaced by the outline "
+                         f"normal and width (kept in the file, back when this bake is removed)")
     if plan.target == "tangent" and not options.overwrite and _normal_texture(prim):  # even over our own TANGENT
         raise ToonprepError(f"{prim.label}: its material has a normal texture, which needs TANGENT for the normal "
                             f"map's frame; pass --overwrite to store the outline normal there anyway")
@@ -473,6 +489,8 @@ def _occupant(prim: Primitive, view: dict[str, int], channel: str) -> str | None
             if set(painted) <= {"a"}:
                 return None
             return f"masks toonprep paint painted ({', '.join(painted)})"
+        if holds_only_masks(prim, channel, values):
+            return None  # bake-masks' set: its width (alpha) is kept, a mask in rgb is superseded (kept in the file)
     return describe_data(prim, channel)
 
 
@@ -484,6 +502,7 @@ def _default_width(job: _Job) -> np.ndarray:
     count = prim.vertex_count
     current = prim.attribute(plan.channel) if plan.channel in job.ours else None
     painted = "a" in str((painted_mask(prim, plan.channel) or {}).get("components", ""))
+    painted = painted or masks_width_in_alpha(prim, plan.channel)  # bake-masks' width: the same alpha
     for values, known in ((current, True), (job.previous, painted)):
         if known and values is not None and values.reshape(count, -1).shape[1] == 4:
             return values.reshape(count, -1)[:, 3].astype(np.float64)

@@ -74,15 +74,15 @@ def masks_width_in_alpha(prim: Primitive, channel: str) -> bool:
     return record is not None and record["channel"] == channel and record.get("width") == "a"
 
 
-def superseded_masks(prim: Primitive, channel: str) -> list[str]:
+def superseded_masks(prim: Primitive, channel: str, width_kept: bool = True) -> list[str]:
     """The bake-masks masks (``"offset"``, ``"width"``) in COLOR set ``channel`` that bake-outline-normals' COLOR
-    target replaces: every one but a width in alpha (rgb becomes the outline normal; an alpha that is not the width
-    mask becomes the outline width)."""
+    target replaces: rgb becomes the outline normal and alpha the outline width, so every mask but a width in
+    alpha that the bake keeps (``width_kept``: no explicit width given)."""
     record = masks_record(prim)
     if record is None or record["channel"] != channel:
         return []
     return [mask for mask in ("offset", "width") if record.get(mask) in tuple("rgba")
-            and not (mask == "width" and record[mask] == "a")]
+            and not (width_kept and mask == "width" and record[mask] == "a")]
 
 
 def toonprep_components(prim: Primitive, channel: str) -> str:
@@ -146,3 +146,37 @@ def neutral_set(prim: Primitive, name: str) -> None:
         prim.set_attribute(name, np.full((prim.vertex_count, 4), 255, np.uint8), normalized=True)
     else:
         prim.set_attribute(name, np.zeros((prim.vertex_count, 2), np.float32))
+
+
+def release_entries(prim: Primitive, keys: list[str], extras_created: bool) -> None:
+    """Drop a step's ``keys`` from ``primitive.extras.toonprep`` as its bake is undone: ``extras.toonprep`` goes
+    when left empty, and ``extras`` too where the step created it (``extras_created``). Where another step's record
+    (bake-outline-normals', bake-masks') stays, it takes over ``extras_created``, so whichever bake is removed
+    last leaves the primitive's JSON as it was before the first, in either order."""
+    owned = prim.toonprep_extras()
+    for key in keys:
+        owned.pop(key, None)
+    if owned:
+        for key in (OUTLINE_RECORD, MASKS_RECORD):
+            if extras_created and isinstance(owned.get(key), dict):
+                owned[key]["extras_created"] = True
+        return
+    del prim.json["extras"]["toonprep"]
+    if not prim.json["extras"] and extras_created:
+        del prim.json["extras"]
+
+
+def masks_original_to_outline(prim: Primitive, channel: str, accessor: int | None) -> None:
+    """bake-masks is undone on COLOR set ``channel`` that bake-outline-normals has written since: the set the
+    outline bake keeps to put back (``outline_normals.original.CHANNEL``: the masked set) becomes the set as it was
+    before bake-masks (``accessor``), or none where bake-masks created the set, so removing the outline bake later
+    gives back the file as it was before both."""
+    key = f"{OUTLINE_RECORD}.original.{channel}"
+    owned = prim.toonprep_extras()
+    entry = owned.get(key)
+    if not isinstance(entry, dict):
+        return
+    if accessor is None:
+        del owned[key]
+    else:
+        entry["accessor"] = accessor

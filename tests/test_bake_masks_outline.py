@@ -1,0 +1,168 @@
+"""bake-masks and bake-outline-normals' COLOR target share a COLOR set: its alpha is the outline width in both
+conventions, so each bake keeps the other's width there, in either order, without --overwrite; rgb is the outline
+normal once bake-outline-normals writes the set (a bake-masks offset there is superseded, kept in the file, back on
+remove; bake-masks does not write into it without --overwrite). Data toonprep did not write is still refused.
+On the LeePerrySmith head from the corpus, validated; the previewer counts the shared width once."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+import trimesh
+import validator
+from conftest import MODELS
+
+from toonprep.gltf import load
+from toonprep.gltf.build import add_material, add_mesh, new_document
+from toonprep.preview.scene import draw_items
+from toonprep.steps import bake_masks, bake_outline_normals
+from toonprep_cli.main import main
+
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("open3d") is None, reason="open3d not installed")
+
+HEAD = MODELS / "LeePerrySmith.glb"
+MASKS = ["bake-masks", "--preset", "guilty-gear", "--rays", "16", "-q"]
+OFFSET_AND_WIDTH = ["--shadow-offset", "ao", "--outline-width", "curvature"]
+LILTOON = ["bake-outline-normals", "--preset", "liltoon", "-q"]
+
+
+def run(args: list[str], source, out) -> int:
+    return main([args[0], str(source), "-o", str(out), *args[1:]])
+
+
+def codes(path) -> np.ndarray:
+    """COLOR_0 of the first primitive as its unorm8 codes."""
+    return np.rint(load(path).primitives()[0].attribute("COLOR_0").astype(np.float64) * 255).astype(int)
+
+
+@pytest.fixture()
+def head(tmp_path):
+    if not HEAD.exists():
+        pytest.skip(f"{HEAD} not found")
+    return HEAD
+
+
+def test_masks_then_liltoon_keeps_the_width_without_overwrite(head, tmp_path, capsys):
+    masked, both, outlined = tmp_path / "masked.glb", tmp_path / "both.glb", tmp_path / "outlined.glb"
+    assert run(MASKS + OFFSET_AND_WIDTH, head, masked) == 0
+    assert run(LILTOON, head, outlined) == 0
+    capsys.readouterr()
+    assert main(["bake-outline-normals", str(masked), "-o", str(both), "--preset", "liltoon", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    notes = [n for row in report["primitives"] for n in row["notes"]]
+    assert any("bake-masks' offset mask" in n and "kept in the file" in n for n in notes), notes
+    width = codes(masked)[:, 3]
+    assert width.min() < 128 < width.max()  # a real width mask, not a constant
+    assert np.array_equal(codes(both)[:, 3], width)  # bake-masks' width kept in alpha
+    assert np.array_equal(codes(both)[:, :3], codes(outlined)[:, :3])  # rgb: the same outline normals as alone
+    prim = load(both).primitives()[0]
+    assert prim.json["extras"]["toonprep"]["outline_normals"]["channels"][-1] == "COLOR_0"
+    # the previewer: the outline reads its width from the shared alpha, once; no offset from the normal's x
+    item = draw_items(load(both)).items[0]
+    assert item.masks is None and item.colors is None and item.outline is not None
+    assert np.allclose(item.outline[:, 3], width / 255.0, atol=1e-6)
+    # removing the outline bake gives back the masked file bit for bit
+    doc = load(both)
+    bake_outline_normals.remove(doc)
+    doc.save(tmp_path / "unoutlined.glb")
+    assert (tmp_path / "unoutlined.glb").read_bytes() == masked.read_bytes()
+    # a re-bake of the outline normals is byte-identical and keeps the width
+    assert run(LILTOON, both, tmp_path / "again.glb") == 0
+    assert (tmp_path / "again.glb").read_bytes() == both.read_bytes()
+    reports = validator.validate_many([head, both])
+    assert validator.new_issues(reports[head], reports[both]) == []
+
+
+def test_liltoon_then_masks_shares_only_the_alpha(head, tmp_path, capsys):
+    outlined, both = tmp_path / "outlined.glb", tmp_path / "both.glb"
+    assert run(LILTOON, head, outlined) == 0
+    capsys.readouterr()
+    # the offset would go into the outline normal's red: refused, one line, no output
+    assert run(MASKS + OFFSET_AND_WIDTH, outlined, both) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("toonprep: error: ") and "outline normal" in err[0], err
+    assert "--overwrite" in err[0] and not both.exists()
+    # the width alone shares the set: rgb stays the outline normal, alpha becomes the width mask
+    assert run(MASKS + ["--outline-width", "curvature"], outlined, both) == 0
+    width_only = tmp_path / "width.glb"
+    assert run(MASKS + ["--outline-width", "curvature"], head, width_only) == 0
+    assert np.array_equal(codes(both)[:, :3], codes(outlined)[:, :3])
+    assert np.array_equal(codes(both)[:, 3], codes(width_only)[:, 3])
+    # either order ends with the same set: the outline normals in rgb, bake-masks' width in alpha
+    other = tmp_path / "other.glb"
+    assert run(LILTOON, width_only, other) == 0
+    assert np.array_equal(codes(other), codes(both))
+    # each bake's later re-bake keeps the other's work, byte for byte
+    assert run(MASKS + ["--outline-width", "curvature"], both, tmp_path / "m2.glb") == 0
+    assert (tmp_path / "m2.glb").read_bytes() == both.read_bytes()
+    assert run(LILTOON, both, tmp_path / "o2.glb") == 0
+    assert np.array_equal(codes(tmp_path / "o2.glb"), codes(both))
+    # removing the masks gives back the outlined file bit for bit
+    doc = load(both)
+    bake_masks.remove(doc)
+    doc.save(tmp_path / "unmasked.glb")
+    assert (tmp_path / "unmasked.glb").read_bytes() == outlined.read_bytes()
+    item = draw_items(load(both)).items[0]
+    assert item.masks is None and np.allclose(item.outline[:, 3], codes(both)[:, 3] / 255.0, atol=1e-6)
+    reports = validator.validate_many([head, both])
+    assert validator.new_issues(reports[head], reports[both]) == []
+
+
+def coloured_ball(colors: np.ndarray):
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    doc = new_document("shared set")
+    material = add_material(doc, "Skin", (0.9, 0.7, 0.6, 1.0))
+    add_mesh(doc, "Ball", {"POSITION": sphere.vertices, "NORMAL": sphere.vertex_normals, "COLOR_0": colors},
+             sphere.faces.astype(np.uint32), material=material)
+    return doc
+
+
+def test_real_colours_beside_the_masks_still_need_overwrite(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    colors = np.column_stack([rng.uniform(0.1, 0.9, (162, 3)), np.ones(162)])
+    source, masked, out = tmp_path / "in.glb", tmp_path / "masked.glb", tmp_path / "out.glb"
+    coloured_ball(colors).save(source)
+    # the width goes into the (white) alpha of real colours: free for bake-masks
+    assert run(MASKS + ["--outline-width", "curvature"], source, masked) == 0
+    capsys.readouterr()
+    # but the outline normal would replace the colours in rgb, which no toonprep step wrote
+    assert run(LILTOON, masked, out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "vertex colours" in err[0] and "--overwrite" in err[0] and not out.exists()
+    # on white colours the same file is free
+    coloured_ball(np.ones((162, 4))).save(source)
+    assert run(MASKS + ["--outline-width", "curvature"], source, masked) == 0
+    assert run(LILTOON, masked, out) == 0
+    assert np.array_equal(codes(out)[:, 3], codes(masked)[:, 3])
+
+
+def test_an_explicit_width_replaces_the_masks_width_and_says_so(tmp_path, capsys):
+    source, masked, out = tmp_path / "in.glb", tmp_path / "masked.glb", tmp_path / "out.glb"
+    coloured_ball(np.ones((162, 4))).save(source)
+    assert run(MASKS + ["--outline-width", "curvature"], source, masked) == 0
+    capsys.readouterr()
+    assert main(["bake-outline-normals", str(masked), "-o", str(out), "--preset", "liltoon", "--width", "0.5",
+                 "--json"]) == 0
+    notes = [n for row in json.loads(capsys.readouterr().out)["primitives"] for n in row["notes"]]
+    assert any("bake-masks' width mask" in n for n in notes), notes
+    assert np.all(codes(out)[:, 3] == 128)
+
+
+@pytest.mark.parametrize("first", ["masks", "outline"])
+def test_removing_both_in_either_order_gives_back_the_input(head, tmp_path, first):
+    """Each remove takes back only its own work: removing bake-masks under a later outline bake hands the outline
+    bake the set as it was before the masks, so removing the outline bake then gives back the input bit for bit."""
+    one, both = tmp_path / "one.glb", tmp_path / "both.glb"
+    masks = MASKS + (OFFSET_AND_WIDTH if first == "masks" else ["--outline-width", "curvature"])
+    steps = [masks, LILTOON] if first == "masks" else [LILTOON, masks]
+    assert run(steps[0], head, one) == 0 and run(steps[1], one, both) == 0
+    for order in ((bake_masks, bake_outline_normals), (bake_outline_normals, bake_masks)):
+        doc = load(both)
+        report = order[0].remove(doc)
+        assert report.get("kept_painted", 0) == 0  # the other bake's channel is not taken for paint
+        order[1].remove(doc)
+        doc.save(tmp_path / "removed.glb")
+        assert (tmp_path / "removed.glb").read_bytes() == head.read_bytes(), order
