@@ -108,9 +108,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     how.add_argument(
         "--compensate",
         action="store_true",
-        help="keep the hull width constant at hard edges and corners: scale each outline vector by the largest "
-        "1/cos of the angle to the faces at its position (clamped to 4); attribute target only (threejs preset: "
-        "its decode keeps the length)",
+        help="keep the hull width constant at hard edges and corners: push each vertex along the mitre of the faces "
+        "at its position (where their offset planes meet), stored as the outline vector's direction and length "
+        "(clamped to 4); attribute target only (threejs preset: its decode keeps the length)",
     )
     how.add_argument(
         "--no-morph-targets",

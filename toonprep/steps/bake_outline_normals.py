@@ -43,12 +43,13 @@ the next free one is refused unless ``fill_sets`` (the ``unity-uv`` preset) adds
 white, TEXCOORD zero), which the report lists.
 
 Compensation (``compensate``): a hull pushed along a smoothed normal is thinner than its width where the faces
-turn away from that normal (cube corner 0.58, 90-degree edge 0.71). Each vertex then also gets the factor
-:func:`toonprep.geometry.hull_width.compensation_factors` (the largest ``1 / cos`` over the faces of its welded
-position, clamped to :data:`COMPENSATE_CLAMP`) as the length of the ``attribute`` vector (its decode, ``n =
+turn away from that normal (cube corner 0.58, 90-degree edge 0.71). Each vertex then gets the push of
+:func:`toonprep.geometry.hull_width.mitre_outline`: the shortest push that moves every face of its welded position
+at least the width (where three faces meet, the mitre of their offset planes; its direction replaces the smoothed
+one), clamped to :data:`COMPENSATE_CLAMP`, stored as the length of the ``attribute`` vector (its decode, ``n =
 value.xyz``, keeps the length: shaders must not normalise it). The other targets are refused: glTF requires a unit
 TANGENT.xyz, octahedral codes and colour rgb hold unit vectors, and COLOR alpha already holds the width mask (a factor
-multiplied in would compound on every re-bake that keeps the alpha). Morph targets get the factor of their own shape.
+multiplied in would compound on every re-bake that keeps the alpha). Morph targets get the push of their own shape.
 
 Safety: a channel that holds data toonprep did not write is replaced only with ``overwrite`` (``next_free`` stores
 COLOR/TEXCOORD outline normals in the next free set instead); so is TANGENT for the ``tangent`` target when the
@@ -76,7 +77,7 @@ import numpy as np
 
 from toonprep.errors import ToonprepError, require
 from toonprep.geometry.encodings import encode_unit_to_color, octahedral_encode, octahedral_encode_unorm, quantize_unorm
-from toonprep.geometry.hull_width import compensation_factors
+from toonprep.geometry.hull_width import mitre_outline
 from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals, vertex_normals
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
 from toonprep.geometry.weld import weld_positions
@@ -146,8 +147,8 @@ class Options:
     back when the bake is redone elsewhere or removed, :func:`remove`). ``next_free``: when the COLOR/TEXCOORD
     target holds data, store in the next free set of that kind instead (default False). ``fill_sets``: allow a set
     number beyond the next free one by adding the missing lower sets (COLOR white, TEXCOORD zero; default False,
-    the ``unity-uv`` preset sets it). ``compensate``: store the hull width factor that keeps the width constant at
-    hard edges and corners as the vector's length (attribute target only); default False.
+    the ``unity-uv`` preset sets it). ``compensate``: push along the mitre of the faces and store the factor that
+    keeps the width constant at hard edges and corners as the vector's length (attribute target only); default False.
     """
 
     preset: str | None = None
@@ -678,7 +679,8 @@ def _bake_set(
 
     def compensated(shape_points: np.ndarray, shape: np.ndarray, key: int | None, members) -> None:
         if options.compensate:
-            factor = compensation_factors(shape_points, all_triangles, groups, shape, COMPENSATE_CLAMP)
+            turned, factor = mitre_outline(shape_points, all_triangles, groups, shape, COMPENSATE_CLAMP)
+            shape[:] = turned  # the direction of the shortest push, the mitre at a corner
             for k in members:
                 factors[k][key] = factor[offsets[k]:offsets[k + 1]]
 
