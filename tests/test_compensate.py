@@ -106,8 +106,8 @@ def test_hull_keeps_its_width_at_faces_edges_and_corners(renderer, tmp_path, nam
     """The face-on view measures faces, the edge-on view edges, the corner-on view corners (on the silhouette).
     Measured: 1.00 everywhere with compensation, at ~40 pixels a 2.5% step (the mitre moves every face of a corner
     exactly the width; the prism's corners join faces leaning by 52 and 47 degrees from the smoothed normal, where
-    one factor along that normal gave the sides 1.09-1.14). Without: cube 0.56-0.58 (1 / sqrt(3) at corners), prism
-    0.60-0.70."""
+    one factor along that normal gave the sides 1.10-1.14). Without: cube 0.56-0.58 (1 / sqrt(3) at corners), prism
+    0.61-0.70."""
     shape, solid = (cube(), cube_solid()) if name == "cube" else (hex_prism(), prism_solid())
     with_it = measured(renderer, tmp_path, shape, solid, True)
     without = measured(renderer, tmp_path, shape, solid, False)
