@@ -50,14 +50,14 @@ def test_kernels_compile_into_the_user_cache(tmp_path, xdg):
         expected = tmp_path / "home" / ".cache" / "toonprep" / "numba"
     run_with(changes)
     files = compiled_files(expected)
-    assert any(p.name.startswith("weld._hash_groups") for p in files), f"nothing compiled under {expected}"
+    assert any(p.name.startswith("weld._hash_kernel") for p in files), f"nothing compiled under {expected}"
     assert not new_in_package(start)
 
 
 def test_numba_cache_dir_is_honoured(tmp_path):
     start = time.time() - 1
     run_with({"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "XDG_CACHE_HOME": str(tmp_path / "xdg")})
-    assert any(p.name.startswith("weld._hash_groups") for p in compiled_files(tmp_path / "numba"))
+    assert any(p.name.startswith("weld._hash_kernel") for p in compiled_files(tmp_path / "numba"))
     assert not (tmp_path / "xdg").exists()
     assert not new_in_package(start)
 
@@ -71,4 +71,4 @@ def test_other_packages_keep_numbas_default(tmp_path):
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300, cwd=tmp_path)
     assert compiled_files(tmp_path / "__pycache__"), "numba's in-tree default should apply to other packages"
     assert not [p for p in compiled_files(tmp_path / "xdg") if p.name.startswith("other_kernel")]
-    assert any(p.name.startswith("weld._hash_groups") for p in compiled_files(tmp_path / "xdg"))
+    assert any(p.name.startswith("weld._hash_kernel") for p in compiled_files(tmp_path / "xdg"))

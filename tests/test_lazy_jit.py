@@ -22,7 +22,7 @@ calls = []
 lazy_jit.on_compile(lambda: calls.append(1))
 group, count = weld.weld_positions(np.arange({n} * 3, dtype=np.float32).reshape(-1, 3) % 7)
 assert count == 7 and "numba" in sys.modules
-assert isinstance(weld._hash_groups, type(weld._hash_groups)) and not isinstance(weld._hash_groups, lazy_jit.LazyKernel)
+assert not isinstance(weld._hash_kernel, lazy_jit.LazyKernel), "the kernel was not rebound to its dispatcher"
 print(len(calls))
 """
 
@@ -39,7 +39,7 @@ def run_python(code: str, cache) -> str:
 def test_numba_starts_on_first_kernel_call_and_caches_for_the_user(tmp_path):
     code = FIRST_USE.format(n=SMALL)
     assert run_python(code, tmp_path) == "1"  # compiled: the callback ran once
-    assert any(p.name.startswith("weld._hash_groups") for p in (tmp_path / "toonprep" / "numba").rglob("*.nbi"))
+    assert any(p.name.startswith("weld._hash_kernel") for p in (tmp_path / "toonprep" / "numba").rglob("*.nbi"))
     assert run_python(code, tmp_path) == "0"  # loaded from the cache: no compile, no callback
 
 

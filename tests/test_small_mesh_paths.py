@@ -28,7 +28,8 @@ def check_weld(words: np.ndarray) -> None:
 
 
 def check_normals(points: np.ndarray, tri: np.ndarray, group: np.ndarray, fallbacks: list[np.ndarray]) -> None:
-    """Every weighting and fallback: accumulate, resolve and face normals, numpy path against the kernel."""
+    """Every weighting: accumulated sums, first faces and face normals, numpy path against the kernel (resolving
+    has one path, numpy; the fallbacks it applies are exercised here too)."""
     points = W._as_points(points)
     tri = W._as_triangles(tri, points.shape[0])
     g = int(group.max()) + 1 if group.size else 0
@@ -39,8 +40,8 @@ def check_normals(points: np.ndarray, tri: np.ndarray, group: np.ndarray, fallba
         assert same_bits(fast_acc, acc), f"weighting {N.WEIGHTINGS[mode]}: sums differ"
         assert same_bits(fast_first, first)
         for fallback in fallbacks:
-            expected = N._resolve(points, tri, group, acc, first, fallback)
-            assert same_bits(N._resolve_numpy(points, tri, group, acc, first, fallback), expected)
+            out = N._resolve(points, tri, group, acc, first, fallback)
+            assert out.dtype == np.float32 and np.isfinite(out).all()
 
 
 def fallbacks_of(normals: np.ndarray | None) -> list[np.ndarray]:
@@ -125,9 +126,9 @@ def test_public_functions_agree_on_both_sides_of_the_threshold():
         assert same_bits(W._sorted_groups(words)[0], group)
         assert same_bits(W._hash_groups(words)[0], group)
         result = N.outline_normals(p, t, group)
-        for accumulate, resolve in ((N._accumulate, N._resolve), (N._accumulate_numpy, N._resolve_numpy)):
+        for accumulate in (N._accumulate, N._accumulate_numpy):
             acc, first = accumulate(p, t, group, count, 0)
-            assert same_bits(resolve(p, t, group, acc, first, none), result)
+            assert same_bits(N._resolve(p, t, group, acc, first, none), result)
 
 
 BUDGET = """

@@ -92,27 +92,30 @@ def outline_normals(
         if fallback_rows.dtype != np.float32:  # float32 is read as float64 by the kernels, without a copy here
             fallback_rows = fallback_rows.astype(np.float64, copy=False)
     mode = WEIGHTINGS.index(weighting)
-    if prefer_numpy(3 * tri.shape[0] + n):  # no numba start-up for small meshes; the same bits (numpy paths)
-        acc, first_face = _accumulate_numpy(points, tri, group, g, mode)
-        return _resolve_numpy(points, tri, group, acc, first_face, fallback_rows)
-    acc, first_face = _accumulate(points, tri, group, g, mode)
+    # No numba start-up for small meshes: the numpy path gives the same bits. Resolving is numpy at every size.
+    accumulate = _accumulate_numpy if prefer_numpy(3 * tri.shape[0] + n) else _accumulate
+    acc, first_face = accumulate(points, tri, group, g, mode)
     return _resolve(points, tri, group, acc, first_face, fallback_rows)
 
 
-@njit(cache=True)
 def _face_normals(points, tri):
-    m = tri.shape[0]
-    out = np.zeros((m, 3), dtype=np.float32)
-    for t in range(m):
+    """:func:`face_normals` by :func:`_face_normals_kernel` (the array is made here: see :func:`_accumulate`)."""
+    out = np.zeros((tri.shape[0], 3), dtype=np.float32)
+    _face_normals_kernel(points, tri, out)
+    return out
+
+
+@njit(cache=True)
+def _face_normals_kernel(points, tri, out):
+    for t in range(tri.shape[0]):
         nx, ny, nz, length = _triangle_cross(points, tri, t)
         if length > 0.0:
             out[t, 0] = nx / length
             out[t, 1] = ny / length
             out[t, 2] = nz / length
-    return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _triangle_cross(points, tri, t):
     """``cross(p1 - p0, p2 - p0)`` in float64 and its length."""
     a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
@@ -142,27 +145,37 @@ def _atan_unit_poly(small):
     return small * (q0 + q1 * s4 + q2 * (s4 * s4))
 
 
-_atan_unit = njit(cache=True, inline="always")(_atan_unit_poly)  # the kernels' scalar version
+_atan_unit = njit(cache=True)(_atan_unit_poly)  # the kernels' scalar version
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _corner_angle(sine, cosine):
     """``atan2(sine, cosine)`` for ``sine > 0`` (both scaled alike), in [0, pi], error below 1e-9 rad.
 
     A polynomial instead of ``np.arctan2``, which is 3 times slower and dominated angle-weighted normals."""
     c = abs(cosine)
-    angle = _atan_unit(min(sine, c) / max(sine, c))
+    low = c if c < sine else sine  # min and max as numba's builtins pick them, without compiling those
+    high = c if c > sine else sine
+    angle = _atan_unit(low / high)
     angle = 0.5 * np.pi - angle if sine > c else angle
     return np.pi - angle if cosine < 0.0 else angle
 
 
-@njit(cache=True)
 def _accumulate(points, tri, group, g, mode):
-    """Per group: weighted sum of unit face normals (columns 0-2), total weight (column 3), first face touching it.
+    """Per group: weighted sum of unit face normals (columns 0-2), total weight (column 3), first face touching it
+    (``(acc (g, 4) float32, first_face (g,) int64)``). mode 0: corner angle, 1: area, 2: uniform.
 
-    mode 0: corner angle, 1: area, 2: uniform."""
+    The arrays are made here and filled by :func:`_accumulate_kernel`, so that the kernel compiles no numpy
+    allocation (each costs numba 0.05-0.3 s to compile on an empty cache)."""
     acc = np.zeros((g, 4), dtype=np.float32)  # float32 halves the random-access traffic; terms are float64
     first_face = np.full(g, -1, dtype=np.int64)
+    _accumulate_kernel(points, tri, group, mode, acc, first_face)
+    return acc, first_face
+
+
+@njit(cache=True)
+def _accumulate_kernel(points, tri, group, mode, acc, first_face):
+    """:func:`_accumulate`'s loop: adds into ``acc`` (zeros) and sets ``first_face`` (all -1)."""
     for t in range(tri.shape[0]):
         nx, ny, nz, length = _triangle_cross(points, tri, t)
         if length == 0.0:
@@ -185,7 +198,9 @@ def _accumulate(points, tri, group, g, mode):
             bc2 = ac2 - ab2
             wa = _corner_angle(length, ab0 * ac0 + ab1 * ac1 + ab2 * ac2)
             wb = _corner_angle(length, -(ab0 * bc0 + ab1 * bc1 + ab2 * bc2))
-            wc = max(np.pi - wa - wb, 0.0)
+            wc = np.pi - wa - wb
+            if wc < 0.0:
+                wc = 0.0
         elif mode == 1:
             wa = wb = wc = 0.5 * length
         else:
@@ -198,46 +213,6 @@ def _accumulate(points, tri, group, g, mode):
             acc[k, 3] += w
             if first_face[k] < 0:
                 first_face[k] = t
-    return acc, first_face
-
-
-@njit(cache=True)
-def _resolve(points, tri, group, acc, first_face, fallback):
-    """Normalise each group's sum and scatter it to the vertices, applying the documented fallbacks."""
-    g = acc.shape[0]
-    direction = np.zeros((g, 3), dtype=np.float32)
-    defined = np.zeros(g, dtype=np.bool_)
-    for k in range(g):
-        length = np.sqrt(acc[k, 0] ** 2 + acc[k, 1] ** 2 + acc[k, 2] ** 2)
-        if length > _CANCELLED * acc[k, 3]:
-            direction[k, 0] = acc[k, 0] / length
-            direction[k, 1] = acc[k, 1] / length
-            direction[k, 2] = acc[k, 2] / length
-            defined[k] = True
-        elif first_face[k] >= 0:
-            nx, ny, nz, flen = _triangle_cross(points, tri, first_face[k])
-            direction[k, 0] = nx / flen
-            direction[k, 1] = ny / flen
-            direction[k, 2] = nz / flen
-        else:
-            direction[k, 2] = 1.0
-    n = group.shape[0]
-    out = np.empty((n, 3), dtype=np.float32)
-    has_fallback = fallback.shape[0] == n
-    for i in range(n):
-        k = group[i]
-        if not defined[k] and has_fallback:
-            fx, fy, fz = np.float64(fallback[i, 0]), np.float64(fallback[i, 1]), np.float64(fallback[i, 2])
-            flen = np.sqrt(fx * fx + fy * fy + fz * fz)
-            if flen > 0.0 and np.isfinite(flen):
-                out[i, 0] = fx / flen
-                out[i, 1] = fy / flen
-                out[i, 2] = fz / flen
-                continue
-        out[i, 0] = direction[k, 0]
-        out[i, 1] = direction[k, 1]
-        out[i, 2] = direction[k, 2]
-    return out
 
 
 # ------------------------------------------------------------------------------------------------ numpy paths
@@ -302,8 +277,11 @@ def _accumulate_numpy(points, tri, group, g, mode):
     return acc, first_face
 
 
-def _resolve_numpy(points, tri, group, acc, first_face, fallback):
-    """:func:`_resolve` vectorised (float32 lengths of the float32 sums, as the kernel computes them)."""
+# ------------------------------------------------------------------------------------------------ resolving
+def _resolve(points, tri, group, acc, first_face, fallback):
+    """Normalise each group's sum (float32 length of the float32 sums) and scatter it to the vertices, applying the
+    documented fallbacks: ``(n, 3)`` float32. numpy at every size: the scatter is one ``np.take``, as fast as a
+    kernel's loop, and a kernel fewer to compile on an empty cache."""
     g = acc.shape[0]
     length = np.sqrt(acc[:, 0] * acc[:, 0] + acc[:, 1] * acc[:, 1] + acc[:, 2] * acc[:, 2])
     defined = length.astype(np.float64) > np.float64(_CANCELLED) * acc[:, 3].astype(np.float64)
@@ -313,8 +291,8 @@ def _resolve_numpy(points, tri, group, acc, first_face, fallback):
     _, _, nx, ny, nz, flen = _crosses_numpy(points, tri[first_face[faced]])
     direction[faced] = np.stack([nx / flen, ny / flen, nz / flen], axis=1)
     direction[~defined & ~faced, 2] = 1.0
-    out = direction[group]
-    if fallback.shape[0] == group.shape[0]:
+    out = np.take(direction, group, axis=0)
+    if fallback.shape[0] == group.shape[0] and not defined.all():
         f = fallback[~defined[group]].astype(np.float64)
         flen = np.sqrt(f[:, 0] * f[:, 0] + f[:, 1] * f[:, 1] + f[:, 2] * f[:, 2])
         usable = (flen > 0.0) & np.isfinite(flen)

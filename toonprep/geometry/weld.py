@@ -143,25 +143,37 @@ def _vertex_triangles(tri: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return offsets, order // 3
 
 
-@njit(cache=True)
-def _hash_groups(words):
-    """Open-addressing (linear probing) hash of each row of unsigned words; groups numbered by first occurrence.
-
-    Rows go in batches: hash a batch, touch its table slots in a tight loop (independent loads that the CPU overlaps,
-    a software prefetch), then insert. This takes a third off the time on tables larger than the cache."""
+def _hash_groups(words: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Group equal rows of ``words`` (unsigned words, C order) with :func:`_hash_kernel`: ``(group (n,) int64,
+    count, touched)``, ids by first occurrence. The arrays are made here, so the kernel compiles no numpy
+    allocation (each costs numba 0.05-0.3 s to compile on an empty cache)."""
     n, k = words.shape
     capacity = 16
     while capacity < 2 * n:
         capacity *= 2
-    mask = np.uint64(capacity - 1)
     table = np.full(capacity, -1, dtype=np.int32)  # slot -> group id
     representative = np.empty((n, k), dtype=words.dtype)  # group id -> its row, filled in id order
     group = np.empty(n, dtype=np.int64)
     slots = np.empty(_BATCH, dtype=np.uint64)
+    count, touched = _hash_kernel(words, table, representative, group, slots)
+    return group, count, touched
+
+
+@njit(cache=True)
+def _hash_kernel(words, table, representative, group, slots):
+    """Open-addressing (linear probing) hash of each row of unsigned words into ``table`` (a power of two of
+    slots, all -1); writes ``group`` and returns ``(count, touched)``.
+
+    Rows go in batches of ``slots.shape[0]``: hash a batch, touch its table slots in a tight loop (independent loads
+    that the CPU overlaps, a software prefetch), then insert. This takes a third off the time on tables larger than
+    the cache."""
+    n, k = words.shape
+    batch = slots.shape[0]
+    mask = np.uint64(table.shape[0] - 1)
     count = 0
     touched = 0
-    for start in range(0, n, _BATCH):
-        stop = min(start + _BATCH, n)
+    for start in range(0, n, batch):
+        stop = start + batch if start + batch < n else n
         for i in range(start, stop):
             h = np.uint64(0x9E3779B97F4A7C15)
             for j in range(k):
@@ -192,7 +204,7 @@ def _hash_groups(words):
                     group[i] = gid
                     break
                 slot = (slot + np.uint64(1)) & mask
-    return group, count, touched  # returning `touched` keeps the prefetch loads from being optimised away
+    return count, touched  # returning `touched` keeps the prefetch loads from being optimised away
 
 
 @njit(cache=True)
