@@ -12,20 +12,22 @@ triangles with a corner in its weld group (``groups`` (n,) in [0, g), :func:`too
     fin) gives ``clamp``. A vertex of no non-degenerate triangle gets 1.
 
 ``mitre_outline(positions, triangles, groups, outline, clamp=4.0) -> (directions (n, 3) unit, factors (n,))``
-    Also turns the direction: the shortest push ``d`` with ``m . d >= 1`` for every face ``m`` of the vertex. Where
-    three faces meet (a box or prism corner) that is the mitre, the point where the three offset planes meet, so
-    every face moves exactly ``w`` (and two faces along an edge: their bisector, ``1 / cos`` of half the angle).
-    Where more faces meet it is the centre of the smallest cone around their normals, and the faces that bound that
-    cone move exactly ``w``, the others more. Where the faces nearly agree (a smooth surface) it lies within their
-    spread of the smoothed normal and ``|d|`` is within ``1 / cos`` of it of 1, so nothing visibly changes; where
-    three faces are almost parallel the exact intersection of their planes would fly off sideways, the shortest push
-    does not. ``d`` is found by Frank-Wolfe (Gilbert's) iterations for the point of the faces' normals' convex hull
-    nearest the origin, ``c``: ``d = c / |c|^2``; the direction kept is ``c / |c|`` and the length is then
-    :func:`compensation_factors` along it, so every face moves at least ``w`` whether or not the iterations have
-    converged (they stop once the length is within :data:`TOLERANCE` of the shortest). A vertex keeps its smoothed
-    direction ``outline`` wherever that is as short (a smooth surface that gains nothing, a position whose normals
-    hold the origin in their hull, as the front and back of a fin do: no push serves both, it gets ``clamp``). Every
-    copy of a position gets the same direction and length, so the hull stays closed at split vertices.
+    Also turns the direction: towards the shortest push ``d`` with ``m . d >= 1`` for every face ``m`` of the
+    vertex. Where three faces meet (a box or prism corner, the inner corner of an L) that is the mitre, the point
+    where the three offset planes meet, so every face moves exactly ``w`` (two faces along an edge: their bisector,
+    ``1 / cos`` of half the angle). Where more faces meet it is the centre of the smallest cone around their normals,
+    and the faces that bound that cone move exactly ``w``, the others more; where three faces are almost parallel the
+    exact intersection of their planes would fly off sideways, the shortest push does not. ``d`` is found by pairwise
+    Frank-Wolfe iterations for the point ``c`` of the normals' convex hull nearest the origin, ``d = c / |c|^2``
+    (they stop once ``|d|`` is within :data:`TOLERANCE` of the shortest); the direction kept is ``c / |c|`` and the
+    length is :func:`compensation_factors` along it, so every face moves at least ``w`` whether or not they converged.
+    Smooth surfaces are left alone: where the push along the smoothed ``outline`` is at most ``1 + BEND[0]`` (no face
+    leans more than 11.4 degrees from it) the direction is ``outline``, bit for bit, and the factor is
+    :func:`compensation_factors`; from there to ``1 + BEND[1]`` the direction blends from ``outline`` to ``c / |c|``.
+    A vertex also keeps ``outline`` wherever the turned push would not be shorter (a spike whose shortest push is
+    clamped anyway, a position whose normals hold the origin in their hull, as the two sides of a fin do: no push
+    serves both, it gets ``clamp``), so no push is longer than along ``outline``. Every copy of a position gets the
+    same direction and length, so the hull stays closed at split vertices.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from toonprep.geometry.normals import face_normals
 TOLERANCE = 1e-3
 #: At most this many Frank-Wolfe steps per vertex (most stop within 20).
 ITERATIONS = 200
-#: The direction turns where the smoothed push overshoots some face by more than BEND[0] (2%), fully from BEND[1].
+#: The direction turns where the push along the smoothed normal is longer than 1 + BEND[0], fully from 1 + BEND[1].
 BEND = (0.02, 0.05)
 
 
@@ -67,7 +69,7 @@ def mitre_outline(
     by_group[group] = before
     owner = group[tri].reshape(-1)
     corner_face = np.repeat(np.arange(len(tri)), 3)
-    bent = by_group[owner] > 1.0 + BEND[0]  # groups whose smoothed push overshoots some face by more than BEND[0]
+    bent = by_group[owner] > 1.0 + BEND[0]  # the groups that may turn: their smoothed push is longer than 1 + BEND[0]
     owner, corner_face = owner[bent], corner_face[bent]
     order = np.argsort(owner, kind="stable")  # (group, face) pairs, one run per group
     owner, normal = owner[order], faces[corner_face[order]]
@@ -82,8 +84,8 @@ def mitre_outline(
     size = np.linalg.norm(blend, axis=1, keepdims=True)
     directions = np.divide(blend, size, out=smoothed.copy(), where=size > 1e-6)
     after = _largest_secant(faces, tri, group, directions, clamp)
-    keep = (share[:, 0] == 0) | ~(after < before)  # never longer than along the smoothed normal; copies of a
-    # position choose alike
+    # smooth, or not shorter than along the smoothed normal: keep that (copies of a position choose alike)
+    keep = (share[:, 0] == 0) | ~(after < before)
     directions[keep] = smoothed[keep]
     return directions, np.where(keep, before, after)
 
