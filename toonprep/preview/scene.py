@@ -212,6 +212,8 @@ def _primitive_item(doc, prim, outline, weights, embedded_ramps, images, notes) 
         uvs = prim.attribute(f"TEXCOORD_{int(texture_info.get('texCoord', 0))}")
         if uvs is None:
             texture = None
+    if uvs is None:
+        uvs = prim.attribute("TEXCOORD_0")  # hatching in UV space reads it (hatch_uv_scale), textured or not
     masks, mask_set = baked_masks(prim)
     if mask_set is not None and mask_set == source.attribute:  # the outline's own COLOR set (both bakes share it):
         masks = None  # its alpha, the width both write, counts once as the outline's; its rgb is the outline normal
