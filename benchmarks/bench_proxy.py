@@ -3,13 +3,14 @@
 Run: ``python benchmarks/bench_proxy.py [FACES]``. The head is LeePerrySmith.glb from the corpus
 (../shared/models; 17,684 triangles) split 1-to-4 by edge midpoints once (70,736 triangles, same shape), so the
 input is above the issue's 50k faces. Timed: :func:`toonprep.geometry.remesh_proxy.remeshed_proxy` (weld, close
-holes, quadric decimation to FACES, Laplacian steps, Loop subdivision), best of 3, and the whole
-``toonprep transfer-normals --proxy remeshed`` command on that file in a fresh process (load, proxy, BVH,
-transfer, save). Target (issue 15): at most 2 s for the proxy.
+holes, clustering, quadric decimation to FACES, Loop subdivision), best of 3 (wall clock, and the CPU time of that
+run, with the load average), and the whole ``toonprep transfer-normals --proxy remeshed`` command on that file in a
+fresh process (load, proxy, BVH, transfer, save). Target (issue 15): at most 2 s for the proxy.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tempfile
@@ -47,14 +48,17 @@ def main() -> None:
     prim = load(MODEL).primitives()[0]
     positions, triangles = midpoint_split(prim.positions.astype(np.float64), prim.triangles.astype(np.int64))
     print(f"head: {len(triangles):,} triangles, {len(positions):,} vertices; proxy FACES {faces}")
-    best, result = float("inf"), None
+    best, cpu, result = float("inf"), float("inf"), None
     for _ in range(3):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = remeshed_proxy(positions, triangles, faces)
-        best = min(best, time.perf_counter() - start)
+        wall = time.perf_counter() - start
+        if wall < best:
+            best, cpu = wall, time.process_time() - start_cpu
     points, tris = result
-    print(f"remeshed_proxy: {best:.3f} s best of 3 -> {len(tris):,} triangles, {border_edges(tris)} border edges"
-          f" (target <= 2 s)")
+    load_average = os.getloadavg()[0]
+    print(f"remeshed_proxy: {best:.3f} s best of 3 ({cpu:.3f} s CPU; load average {load_average:.2f}) -> {len(tris):,} "
+          f"triangles, {border_edges(tris)} border edges (target <= 2 s)")
     with tempfile.TemporaryDirectory() as tmp:
         doc = new_document("bench_proxy")
         add_mesh(doc, "head", {"POSITION": positions}, triangles)

@@ -1,8 +1,8 @@
 """transfer-normals --proxy remeshed[:FACES]: a closed, smooth stand-in built from the selected part of the mesh.
 
 Oracles: a sphere with a cap cut off (the proxy must be closed, near the sphere, with radial normals), border
-edges counted here, the Khronos validator on --save-proxy's file, and the rendered LeePerrySmith face: shadow
-islands counted as tests/test_transfer_normals.py does for the ellipsoid, against the original and `smoothed`.
+edges and pieces counted here, the Khronos validator on --save-proxy's file, and the rendered LeePerrySmith face,
+measured by the shadow-island and form metrics defined below (the numbers in docs/commands/transfer-normals.md).
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import trimesh
 import validator
-from test_transfer_normals import shadow_islands
+from scipy import ndimage
 
 from toonprep.errors import ToonprepError
-from toonprep.geometry.remesh_proxy import border_edges, remeshed_proxy, weld_part
+from toonprep.geometry.remesh_proxy import border_edges, piece_sizes, remeshed_proxy, weld_part
 from toonprep.gltf import load
 from toonprep_cli.main import main
 
@@ -67,12 +67,18 @@ def test_bad_face_counts_and_missing_pymeshlab(monkeypatch):
         remeshed_proxy(positions, triangles)
 
 
+def face_mask(positions):
+    """_MASK of the LeePerrySmith head: >= 0.5 from under the chin (y = -0.7) up, so the whole face is selected;
+    the neck below is the falloff ring."""
+    return np.clip((positions[:, 1] + 1.3) / 1.2, 0.0, 1.0).astype(np.float32)
+
+
 @pytest.fixture(scope="module")
 def head(models_dir, tmp_path_factory):
-    """LeePerrySmith.glb with the test_transfer_normals head mask (_MASK: y / 0.6 clipped)."""
+    """LeePerrySmith.glb with :func:`face_mask` as _MASK."""
     doc = load(models_dir / "LeePerrySmith.glb")
     prim = doc.primitives()[0]
-    prim.set_attribute("_MASK", np.clip(prim.positions[:, 1] / 0.6, 0.0, 1.0).astype(np.float32))
+    prim.set_attribute("_MASK", face_mask(prim.positions))
     path = tmp_path_factory.mktemp("head") / "head.glb"
     doc.save(path)
     return path
@@ -80,7 +86,7 @@ def head(models_dir, tmp_path_factory):
 
 def _transfer(head, out, proxy, *extra):
     return main(["transfer-normals", str(head), "-o", str(out), "-q", "--proxy", proxy, "--mask", "_MASK",
-                 "--mask-threshold", "0.5", "--falloff", "0.8", *extra])
+                 "--mask-threshold", "0.5", "--falloff", "0.5", *extra])
 
 
 def test_save_proxy_writes_a_closed_valid_mesh(head, tmp_path, capsys):
@@ -113,29 +119,142 @@ def test_bad_options_one_line_no_output(head, tmp_path, capsys, monkeypatch, arg
     assert list(tmp_path.iterdir()) == []
 
 
-def test_remeshed_proxy_gives_the_face_fewer_shadow_islands_than_smoothed(head, tmp_path, renderer):
+def test_proxy_is_reproducible_and_one_piece(models_dir):
+    """Two runs give the same proxy (MeshLab's clustering, which the 17,684-triangle head goes through, orders its
+    output differently each run), and slivers pinched off by the collapse are dropped (Loop subdivision refuses
+    or crashes on them)."""
+    prim = load(models_dir / "LeePerrySmith.glb").primitives()[0]
+    positions, triangles = prim.positions.astype(np.float64), prim.triangles.astype(np.int64)
+    assert len(triangles) > 32 * 500  # the clustering path
+    first = remeshed_proxy(positions, triangles)
+    for _ in range(2):
+        again = remeshed_proxy(positions, triangles)
+        np.testing.assert_array_equal(first[0], again[0])
+        np.testing.assert_array_equal(first[1], again[1])
+    assert border_edges(first[1]) == 0 and len(piece_sizes(first[1])) == 1
+
+
+def test_small_pieces_are_dropped():
+    big = trimesh.creation.icosphere(subdivisions=4, radius=2.0)
+    small = trimesh.creation.icosphere(subdivisions=1, radius=0.05)  # 80 triangles, far from the big one
+    positions = np.concatenate([big.vertices, small.vertices + (5.0, 0.0, 0.0)])
+    triangles = np.concatenate([big.faces, small.faces + len(big.vertices)])
+    assert sorted(piece_sizes(triangles)) == [80, 5120]
+    points, tris = remeshed_proxy(positions, triangles, faces=400)
+    assert len(piece_sizes(tris)) == 1 and border_edges(tris) == 0
+    assert np.linalg.norm(points, axis=1).max() < 2.1  # the small sphere is gone
+
+
+# --- the shadow-island and form metrics on the rendered face ----------------------------------------------------
+#
+# Renders: the previewer's toon shader (3 bands, ambient 0.12), no outline, no antialiasing, 768x768, camera at
+# azimuth 20, elevation 5, auto-framed on the whole bust; five lights. Regions are sets of LeePerrySmith vertices,
+# turned into pixel masks by rendering the model with NORMAL = the light direction on the region and its opposite
+# elsewhere (the region is what comes out in the top band).
+#
+# * shadow island: a connected (8-neighbour) region of one shade, anywhere on the model, of at least 8 pixels and
+#   less than 1% of the face region's pixels, counted in the region that holds its centroid. The bands' big
+#   shapes are larger than that; what is smaller is a spot, a sliver or a wrinkle's line.
+# * form error: the mean absolute difference, over the region, of the grey images blurred with a Gaussian of
+#   6 pixels, against the render with the mesh's own normals: how far the big-scale shading (the nose's shadow
+#   side, the brow, the cheekbones) moved. 0 for the original normals; an egg gets a large one.
+
+LIGHTS = ((-0.6, 0.5, 0.6), (0.6, 0.5, 0.6), (0.0, 0.3, 1.0), (-0.9, 0.2, 0.3), (0.5, 0.9, 0.2))
+SIZE = 768
+NOSE_X = -0.088  # LeePerrySmith's nose tip is at (-0.088, 1.10, 2.59)
+REGIONS = {
+    "face": lambda p: (p[:, 1] >= -0.7) & (p[:, 2] >= 0.5),
+    "nose": lambda p: (np.abs(p[:, 0] - NOSE_X) < 0.45) & (p[:, 1] > 0.75) & (p[:, 1] < 2.0) & (p[:, 2] >= 1.6),
+    "cheeks": lambda p: ((np.abs(p[:, 0] - NOSE_X) > 0.55) & (np.abs(p[:, 0] - NOSE_X) < 1.5) & (p[:, 1] > 0.5)
+                         & (p[:, 1] < 1.6) & (p[:, 2] >= 0.8)),
+}
+
+
+def render(renderer, doc, light):
     from toonprep.preview.camera import orbit_camera
     from toonprep.preview.renderer import RenderOptions
     from toonprep.preview.scene import draw_items
 
+    options = RenderOptions(size=(SIZE, SIZE), samples=0, outlines=(), background=(0, 1, 0, 1),
+                            light_direction=light)
+    scene = renderer.upload(draw_items(doc, outline="none").items)
+    try:
+        return renderer.render(scene, orbit_camera(scene.center, scene.radius, 20, 5), options)
+    finally:
+        scene.release()
+
+
+def model_pixels(image):
+    return ~((image[..., 0] == 0) & (image[..., 1] == 255) & (image[..., 2] == 0))
+
+
+def region_pixels(renderer, path, inside):
+    doc = load(path)
+    prim = doc.primitives()[0]
+    toward = np.array([0.0, 0.0, 1.0], dtype=np.float32)
+    prim.set_attribute("NORMAL", np.where(inside(prim.positions)[:, None], toward, -toward).astype(np.float32))
+    image = render(renderer, doc, (0.0, 0.0, 1.0))
+    grey = image[..., :3].astype(np.int32).sum(axis=2)
+    model = model_pixels(image)
+    return model & (grey == grey[model].max())
+
+
+def islands(image, regions, limit):
+    """{region: shadow islands whose centroid lies in it} for one image (metric above)."""
+    grey = image[..., :3].astype(np.int32).sum(axis=2)
+    model = model_pixels(image)
+    counts = dict.fromkeys(regions, 0)
+    for shade in np.unique(grey[model]):
+        labels, _ = ndimage.label(model & (grey == shade), structure=np.ones((3, 3)))
+        sizes = np.bincount(labels.ravel())
+        small = np.flatnonzero((sizes >= 8) & (sizes < limit))
+        small = small[small > 0]
+        if small.size == 0:
+            continue
+        rows, cols = np.indices(grey.shape)
+        centre = (np.rint(ndimage.mean(rows, labels, small)).astype(int),
+                  np.rint(ndimage.mean(cols, labels, small)).astype(int))
+        for name, pixels in regions.items():
+            counts[name] += int(pixels[centre].sum())
+    return counts
+
+
+def blurred(image):
+    return ndimage.gaussian_filter(image[..., :3].astype(np.float64).mean(axis=2), 6.0)
+
+
+def face_metrics(renderer, paths):
+    """{proxy: {"islands": {region: n}, "form": {region: error}}} summed (islands) or averaged (form) over LIGHTS."""
+    regions = {name: region_pixels(renderer, paths["original"], inside) for name, inside in REGIONS.items()}
+    limit = 0.01 * regions["face"].sum()
+    images = {name: [render(renderer, load(path), light) for light in LIGHTS] for name, path in paths.items()}
+    reference = [blurred(image) for image in images["original"]]
+    metrics = {}
+    for name, shots in images.items():
+        per_light = [islands(image, regions, limit) for image in shots]
+        form = {region: float(np.mean([np.abs(blurred(image) - ref)[pixels].mean()
+                                       for image, ref in zip(shots, reference, strict=True)]))
+                for region, pixels in regions.items()}
+        metrics[name] = {"islands": {region: sum(c[region] for c in per_light) for region in regions}, "form": form}
+    return metrics
+
+
+def test_remeshed_proxy_is_the_clean_one_that_keeps_the_forms(head, tmp_path, renderer):
+    """The claim of docs/commands/transfer-normals.md, measured on LeePerrySmith's face: the remeshed proxy has
+    the fewest islands on the cheeks (as few as the ellipsoid) and about half the islands of the original and
+    `smoothed` over the face, while its nose and cheeks keep their big-scale shading (form error at most 60% and
+    40% of the ellipsoid's). The ellipsoid keeps the fewest islands over the whole face: it has no forms."""
     paths = {"original": head}
-    for proxy in ("smoothed", "remeshed"):
+    for proxy in ("smoothed", "ellipsoid", "remeshed"):
         paths[proxy] = tmp_path / f"{proxy}.glb"
         assert _transfer(head, paths[proxy], proxy) == 0
-    counts = {name: [] for name in paths}
-    for light in ((-0.6, 0.5, 0.6), (0.6, 0.5, 0.6), (-0.9, 0.2, 0.3), (0.5, 0.9, 0.2)):
-        options = RenderOptions(size=(384, 384), samples=0, outlines=(), background=(0, 1, 0, 1),
-                                light_direction=light)
-        for name, path in paths.items():
-            scene = renderer.upload(draw_items(load(path), outline="none").items)
-            try:
-                image = renderer.render(scene, orbit_camera(scene.center, scene.radius, 20, 5), options)
-            finally:
-                scene.release()
-            background = (image[..., 0] == 0) & (image[..., 1] == 255) & (image[..., 2] == 0)
-            rows = np.flatnonzero((~background).any(axis=1))
-            face = ~background
-            face[rows[0] + int(0.55 * (rows[-1] - rows[0])):] = False
-            counts[name].append(shadow_islands(image, face))
-    total = {name: sum(values) for name, values in counts.items()}
-    assert total["remeshed"] * 1.5 <= min(total["original"], total["smoothed"]), counts
+    metrics = face_metrics(renderer, paths)
+    isl = {name: m["islands"] for name, m in metrics.items()}
+    form = {name: m["form"] for name, m in metrics.items()}
+    assert isl["remeshed"]["cheeks"] == min(i["cheeks"] for i in isl.values()), isl
+    assert isl["remeshed"]["cheeks"] < min(isl["original"]["cheeks"], isl["smoothed"]["cheeks"]), isl
+    assert isl["remeshed"]["face"] <= 0.6 * min(isl["original"]["face"], isl["smoothed"]["face"]), isl
+    assert isl["ellipsoid"]["face"] < isl["remeshed"]["face"], isl
+    assert form["remeshed"]["nose"] <= 0.6 * form["ellipsoid"]["nose"], form
+    assert form["remeshed"]["cheeks"] <= 0.4 * form["ellipsoid"]["cheeks"], form
+    assert form["smoothed"]["face"] < form["remeshed"]["face"] < form["ellipsoid"]["face"], form

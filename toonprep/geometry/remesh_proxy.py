@@ -3,27 +3,35 @@
 :func:`remeshed_proxy` takes triangles (the selected part of a mesh) and returns a new, coarser triangle mesh:
 
 1. weld: vertices of one ``groups`` id (same position) become one, degenerate and repeated triangles go;
-2. close every hole (MeshLab's hole filling, any size), so a face cut off at the neck, and the eye and mouth
-   openings, become one closed shell and the proxy has no border for the transfer to fall off;
+2. close every hole (MeshLab's hole filling, any size), so a face cut off at the neck becomes one closed shell and
+   the proxy has no border for the transfer to fall off;
 3. quadric edge-collapse decimation to ``faces`` triangles (Garland-Heckbert, normals preserved, optimal vertex
-   placement): what is left of the face is its big forms (skull, cheeks, nose, brow, chin). Inputs of more than
-   32·FACES triangles are first vertex-clustered to about 16·FACES (5x faster than collapsing every edge by
-   quadrics; the clusters are far below the final triangle size);
-4. ``smoothing_steps`` Taubin steps (lambda 0.5, mu -0.53: smoothing without shrinking), which melt the
-   decimation's creases;
-5. ``subdivisions`` rounds of Loop subdivision (4x the triangles each), so the proxy is a smooth surface whose
-   normals turn gradually instead of facet by facet.
+   placement): what is left of the face is its big forms (skull, cheeks, nose, brow, lips, chin) as a low-poly
+   sculpt. Inputs of more than 32·FACES triangles are first vertex-clustered to about 16·FACES (5x faster than
+   collapsing every edge by quadrics; the clusters are far below the final triangle size);
+4. after every step that can leave them, non-manifold edges and vertices are repaired, pieces of fewer than a
+   tenth of the largest piece's triangles are dropped (a collapse can pinch off a two-triangle sliver, on which
+   MeshLab's Loop subdivision refuses to run, or crashes); before the repairs the mesh is put in a canonical order
+   (MeshLab's clustering orders its triangles differently from run to run, and the repairs and the collapse
+   depend on the order: without this, two runs on the same head gave different proxies);
+5. ``smoothing_steps`` Taubin steps (lambda 0.5, mu -0.53), none by default;
+6. ``subdivisions`` rounds of Loop subdivision (4x the triangles each): the low-poly sculpt becomes a smooth
+   surface close to Loop's limit surface, whose normals turn gradually instead of facet by facet.
 
-Chosen by measurement on LeePerrySmith.glb (docs/commands/transfer-normals.md): 500 faces gave fewer shadow
-islands than 1000 or 2000; plain (or HC) Laplacian steps gave about as few but shrink the proxy off the surface
-(a capped sphere lost 13% of its radius and its normals tilted up to 30°); MeshLab's screened Poisson
-reconstruction took 18 s for the head and left border edges.
+Chosen by measurement on LeePerrySmith.glb (docs/commands/transfer-normals.md, tests/test_remeshed_proxy.py):
+Loop subdivision of the decimated mesh alone keeps the nose, brow and lips as clean shadow shapes; 30 Taubin steps
+on the 500-triangle mesh (the earlier default) melt the nose into the cheek and dig the eye sockets into pits that
+show as spots (form error on the nose 25 instead of 12, see the docs); 300 faces lose the nose, 1000 keep more
+wrinkles. Also measured and dropped: isotropic remeshing to the same triangle count (the nose goes), an
+outward-only mean-curvature flow to fill the eye sockets (fills the sides of the nose too), plain or HC Laplacian
+smoothing (shrinks the proxy: a capped sphere lost 13% of its radius), screened Poisson reconstruction (18 s for
+the head, border edges left).
 
 Returns float64 positions (k, 3) and int64 triangles (t, 3), counter-clockwise outward like the input: at most
 ``faces · 4^subdivisions`` triangles (fewer where the decimation stopped short), no border edge.
 The normals the transfer reads are the angle-weighted vertex normals of this mesh.
 
-pymeshlab (GPL, the optional ``meshlab`` extra) does steps 2 to 5; without it, :class:`ToonprepError` says how to
+pymeshlab (GPL, the optional ``meshlab`` extra) does steps 2 to 6; without it, :class:`ToonprepError` says how to
 install it. Its ``Mesh`` takes and gives numpy arrays, so no Python loop touches vertices here.
 """
 
@@ -34,9 +42,10 @@ import numpy as np
 from toonprep.errors import ToonprepError, require
 
 DEFAULT_FACES = 500
-SMOOTHING_STEPS = 30
+SMOOTHING_STEPS = 0
 SUBDIVISIONS = 2
 CLUSTER_ABOVE = 32  # inputs of more than CLUSTER_ABOVE·FACES triangles are vertex-clustered before the decimation
+SLIVER = 0.1  # pieces with fewer triangles than this fraction of the largest piece's are dropped
 
 
 def _pymeshlab():
@@ -83,10 +92,20 @@ def remeshed_proxy(positions: np.ndarray, triangles: np.ndarray, faces: int = DE
     ms.add_mesh(ml.Mesh(vertex_matrix=points, face_matrix=tris.astype(np.int32)))
 
     def repair_and_close() -> None:
+        # MeshLab's vertex clustering orders its output triangles differently from run to run, and the repairs and
+        # the quadric collapse depend on that order: a canonical order first makes the proxy reproducible
+        current = ms.current_mesh()
+        canonical = canonical_order(current.vertex_matrix(), current.face_matrix())
+        ms.clear()
+        ms.add_mesh(ml.Mesh(vertex_matrix=canonical[0], face_matrix=canonical[1].astype(np.int32)))
         ms.meshing_repair_non_manifold_edges()
         ms.meshing_repair_non_manifold_vertices()
         ms.meshing_close_holes(maxholesize=max(30, 4 * ms.current_mesh().vertex_number()), selfintersection=False,
                                newfaceselected=False)
+        sizes = piece_sizes(np.asarray(ms.current_mesh().face_matrix(), dtype=np.int64))
+        if sizes.size > 1:
+            ms.meshing_remove_connected_component_by_face_number(
+                mincomponentsize=int(np.ceil(SLIVER * sizes.max())), removeunref=True)
 
     try:
         repair_and_close()
@@ -113,6 +132,37 @@ def remeshed_proxy(positions: np.ndarray, triangles: np.ndarray, faces: int = DE
     out_tris = np.asarray(mesh.face_matrix(), dtype=np.int64)
     require(len(out_tris) > 0 and bool(np.isfinite(out_points).all()), "remeshed proxy: MeshLab returned no surface")
     return out_points, out_tris
+
+
+def canonical_order(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The same mesh with its vertices in lexicographic order of position (equal positions merged) and its
+    triangles, each turned to start at its smallest vertex id (orientation kept), sorted and without repeats; only
+    the positions matter for the result, not the order they came in."""
+    points = np.asarray(points, dtype=np.float64)
+    unique, inverse = np.unique(points, axis=0, return_inverse=True)
+    tris = inverse.reshape(-1)[np.asarray(triangles, dtype=np.int64)]
+    tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
+    first = np.argmin(tris, axis=1)
+    tris = np.take_along_axis(tris, (first[:, None] + np.arange(3)) % 3, axis=1)
+    return unique, np.unique(tris, axis=0)
+
+
+def piece_sizes(triangles: np.ndarray) -> np.ndarray:
+    """Triangle count of each edge-connected piece of ``triangles`` (t, 3), in no particular order."""
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    if len(triangles) == 0:
+        return np.zeros(0, dtype=np.int64)
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
+    faces = np.tile(np.arange(len(triangles)), 3)
+    # triangles and edges as one bipartite graph: a piece is a component of it
+    k = len(triangles)
+    graph = sparse.coo_matrix((np.ones(len(faces)), (faces, k + edge_id.reshape(-1))),
+                              shape=(k + int(edge_id.max()) + 1,) * 2)
+    _, label = connected_components(graph, directed=False)
+    return np.bincount(label[:k])
 
 
 def border_edges(triangles: np.ndarray) -> int:

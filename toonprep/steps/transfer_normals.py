@@ -14,8 +14,9 @@ face instead of following every bump. Proxies (``Options.proxy``):
 * ``mesh:PROXY.glb[#node]``: the triangles of a glTF file (every mesh of its default scene, or of node ``node``
   (name or index) and its children), with its NORMAL (or angle-weighted normals when it has none).
 * ``smoothed[:ITER]``: a Taubin-smoothed copy (ITER iterations, default 50) of each primitive's selected triangles.
-* ``remeshed[:FACES]``: a closed, smooth stand-in of each primitive's selected triangles, holes closed, decimated to
-  FACES triangles (default 2000) and Taubin-smoothed (:mod:`toonprep.geometry.remesh_proxy`; needs pymeshlab).
+* ``remeshed[:FACES]``: a closed, smooth stand-in of each primitive's selected triangles and falloff ring, holes
+  closed, decimated to FACES triangles (default 500) and Loop-subdivided (:mod:`toonprep.geometry.remesh_proxy`;
+  needs pymeshlab).
   :func:`proxy_meshes` gives the derived proxies' triangles (``transfer-normals --save-proxy``).
 
 Mappings (Blender's names): ``nearest-interpolated`` (closest point of the proxy, normal interpolated),
@@ -147,9 +148,10 @@ def _remeshed_faces(spec: str) -> int:
 
 
 def _remeshed(target: Target, faces: int) -> MeshProxy:
-    """The closed, smooth remeshed stand-in of the target's selected triangles (any corner selected)."""
+    """The closed, smooth remeshed stand-in of the target's triangles with a corner of weight > 0: the selection and
+    its falloff ring, so every vertex the transfer moves lies on (not beyond) the part the proxy was made from."""
     prim = target.primitive
-    keep = target.selected[prim.triangles].any(axis=1)
+    keep = (target.weight > 0.0)[prim.triangles].any(axis=1)
     require(keep.any(), f"{prim.label}: no selected triangle to build the remeshed proxy from")
     points, triangles = remeshed_proxy(target.points, prim.triangles[keep], faces, groups=target.groups)
     return MeshProxy.build(points, triangles, vertex_normals(points, triangles).astype(np.float64))
