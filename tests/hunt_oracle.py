@@ -7,7 +7,8 @@ toonprep's reader cannot hide the same bug in its writer. Draco primitives are d
 :func:`compare` checks that an output keeps what an input held, by *meaning*, not by index: a primitive's
 attributes are compared by semantic (accessors may be renumbered, re-encoded or moved), morph targets by target and
 semantic, animation samplers, skins and images by their decoded content, and every other object by its JSON with
-toonprep's own marks (``extras.toonprep``, the nodes and meshes it adds) taken out. :class:`Allowance` says what
+toonprep's own marks (``extras.toonprep``, the normal layers' start attributes ``_TOONPREP_NORMAL_START_k``, the
+nodes and meshes it adds) taken out. :class:`Allowance` says what
 toonprep was asked to write, so it may differ.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 import struct
 import urllib.parse
 from dataclasses import dataclass, field
@@ -24,6 +26,8 @@ from typing import Any
 import numpy as np
 
 OWNED = "toonprep"
+#: Where a normal layer starts (toonprep.steps.normal_layers): toonprep's record, rewritten by every layer rerun.
+LAYER_START = re.compile(r"_TOONPREP_NORMAL_START_[0-9]+")
 _DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 _SHAPES = {"SCALAR": (1, 1), "VEC2": (2, 1), "VEC3": (3, 1), "VEC4": (4, 1), "MAT2": (2, 2), "MAT3": (3, 3),
            "MAT4": (4, 4)}
@@ -195,13 +199,13 @@ def primitive_content(asset: Asset, mesh: int, index: int) -> dict[str, Any]:
     """Attributes by semantic, ``indices``, morph targets and the other keys of one primitive, decoded."""
     prim = asset.json["meshes"][mesh]["primitives"][index]
     draco = _draco(asset, prim) if "KHR_draco_mesh_compression" in prim.get("extensions", {}) else {}
-    attributes = {name: draco.get(name) if name in draco else decode_accessor(asset, a)
-                  for name, a in prim.get("attributes", {}).items()}
+    own = {name: a for name, a in prim.get("attributes", {}).items() if not LAYER_START.fullmatch(name)}
+    attributes = {name: draco.get(name) if name in draco else decode_accessor(asset, a) for name, a in own.items()}
     indices = draco.get("indices")
     if indices is None and "indices" in prim:
         indices = decode_accessor(asset, prim["indices"])
     targets = [{name: decode_accessor(asset, a) for name, a in target.items()} for target in prim.get("targets", [])]
-    meta = {name: accessor_meta(asset, a) for name, a in prim.get("attributes", {}).items()}
+    meta = {name: accessor_meta(asset, a) for name, a in own.items()}
     meta["indices"] = accessor_meta(asset, prim["indices"]) if "indices" in prim else {}
     for t, target in enumerate(prim.get("targets", [])):
         meta.update({f"{name} (morph target {t})": accessor_meta(asset, a) for name, a in target.items()})

@@ -323,3 +323,22 @@ def test_plugin_keeps_morph_weights_and_target_names(site, tmp_path):
     assert mesh["morphNames"] == ["thin", "angle"]
     assert mesh["morphWeights"] == [0.25, 0.5]
     assert "_outline_normal" in mesh["morphChannels"]
+
+
+def test_plugin_keeps_the_normal_layer_starts_off_the_gpu(site, tmp_path):
+    """A normal edit keeps where it starts as a vertex attribute (_TOONPREP_NORMAL_START_k, 12 bytes a vertex):
+    GLTFLoader alone gives it to the geometry (and so to the GPU); the plugin deletes it, the normals stay."""
+    base, files = site
+    doc = load(hard_shapes(files / "layered-source.glb"))
+    step_module("edit-normals").apply(doc, options_from_dict("edit-normals", {"operation": "radial", "id": "round"}))
+    doc.save(files / "layered.glb")
+    actions = [{"wait": "window.ready === true"}]
+    for label, plugin in (("with", True), ("without", False)):
+        actions.append({"eval": f"T.load('/m/layered.glb', {json.dumps({'plugin': plugin})})", "name": label})
+    result = browser.run(base + "index.html", actions, out_dir=tmp_path)
+    assert result.console_errors == []
+    starts = {label: [[a for a in m["attributes"] if a.startswith("_toonprep_normal_start_")]
+                      for m in result.results[label]["meshes"]] for label in ("with", "without")}
+    assert starts["without"] == [["_toonprep_normal_start_0"]] * 3
+    assert starts["with"] == [[]] * 3
+    assert all("normal" in m["attributes"] for m in result.results["with"]["meshes"])

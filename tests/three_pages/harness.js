@@ -65,6 +65,7 @@ window.T = {
       meshes: meshesOf(root).map((m) => ({ name: m.name, skinned: Boolean(m.isSkinnedMesh),
         morphs: m.morphTargetInfluences ? m.morphTargetInfluences.length : 0,
         morphChannels: Object.keys(m.geometry.morphAttributes),
+        attributes: Object.keys(m.geometry.attributes),
         morphNames: m.morphTargetDictionary ? Object.keys(m.morphTargetDictionary) : [],
         morphWeights: loaded.shift() })),
       hulls: outline ? outline.hulls.length : 0,
