@@ -7,6 +7,8 @@
 //   const toon = applyToonShading(gltf.scene, { bands: 3, rim: true });
 //   const outline = addOutlineHull(gltf.scene, { width: 2, units: 'pixels' });
 //   outline.set({ width: 3 }); toon.set({ lightDirection: [0.4, 0.75, 0.55] });
+//   toon.set({ style: 'hatching', tam: await loadTam('tam.json') });   // toonprep bake-ramp --hatching -o tam.png
+//   toon.set({ style: 'dither', dither: 'bayer' });                      // 1-bit, Return of the Obra Dinn
 //
 // Everything here reads what `toonprep bake-outline-normals` and `toonprep bake-ramp --embed` write, the way
 // shaders/outline_normal.glsl, shaders/outline_hull.vert and shaders/toon.frag define it (README.md beside this file).
@@ -20,10 +22,13 @@ import {
   Float32BufferAttribute,
   Mesh,
   NearestFilter,
+  RedFormat,
   RGBAFormat,
   ShaderMaterial,
   SkinnedMesh,
   SRGBColorSpace,
+  TextureLoader,
+  UnsignedByteType,
   Vector2,
   Vector3,
   Vector4,
@@ -351,8 +356,11 @@ function hullGeometry(geometry, source) {
   }
   hull.morphTargetsRelative = geometry.morphTargetsRelative;
   hull.drawRange = { ...geometry.drawRange };
-  const masks = masksOf(geometry);
-  const color0 = masks && masks.channel === 'COLOR_0' ? null : geometry.attributes.color; // COLOR_0 holding masks
+  const found = masksOf(geometry);
+  // The outline's own COLOR set (bake-masks and bake-outline-normals share it): its alpha, the width both write,
+  // counts once, as the outline's (toonprep.steps.channel_safety).
+  const masks = found && found.attribute === source.attribute ? null : found;
+  const color0 = found && found.channel === 'COLOR_0' ? null : geometry.attributes.color; // COLOR_0 holding masks
   const alpha = color0 && color0.itemSize === 4 && source.encoding !== 'color' ? (i) => color0.getW(i) : () => 1;
   const baked = masks && masks.width ? geometry.attributes[masks.attribute] : null;
   const component = baked ? 'xyzw'.indexOf(masks.width) : -1;
@@ -515,6 +523,78 @@ ${DEFORM}
 }
 `;
 
+// shaders/hatching.glsl and shaders/dither.glsl, reading the TAM atlas bake-ramp --hatching writes (every level
+// and mip in one texture, no GL mips: tamAtlas) instead of a texture whose GL mips are the TAM's.
+const STYLE_PARS = /* glsl */ `
+uniform int toonStyle;              // 0 toon (bands / ramp), 1 hatching, 2 1-bit dither
+uniform sampler2D tam;              // the atlas: level k of mip m at texels (k * tamSize + x, tamMipRows[m] + y)
+uniform int tamLevels;              // K, 1..16
+uniform float tamTones[16];         // ascending ink coverages of the levels
+uniform int tamMips;                // 1..16
+uniform float tamSize;              // texels a side of mip 0
+uniform float tamMipRows[16];       // the atlas row of each mip's tiles (row 0 = the image's top)
+uniform float tamMipSizes[16];      // texels a side of each mip
+uniform bool hatchScreenSpace;
+uniform float hatchTilePixels;      // screen space: pixels one TAM tile spans
+uniform float hatchUvScale;         // mesh UVs: tiles per unit of TEXCOORD_0
+uniform vec3 inkColor;              // linear
+uniform vec3 paperColor;            // linear
+uniform bool ditherBlueNoise;
+uniform sampler2D blueNoise;        // R: thresholds, row 0 = the map's top (thresholdTexture)
+
+float toonprepTamTexel(int level, vec2 uv, int mip) {
+  int r = int(tamMipSizes[mip]);
+  ivec2 t = clamp(ivec2(floor(fract(uv) * float(r))), ivec2(0), ivec2(r - 1));
+  return 1.0 - texelFetch(tam, ivec2(level * int(tamSize) + t.x, int(tamMipRows[mip]) + t.y), 0).r;
+}
+
+float toonprepTamInk(float tone, vec2 uv, int mip) {
+  float lower = 0.0;
+  for (int k = 0; k < 16; ++k) {
+    if (k >= tamLevels) break;
+    float upper = tamTones[k];
+    if (tone <= upper || k == tamLevels - 1) {
+      float w = clamp((tone - lower) / max(upper - lower, 1e-6), 0.0, 1.0);
+      float a = k == 0 ? 0.0 : toonprepTamTexel(k - 1, uv, mip);
+      return mix(a, toonprepTamTexel(k, uv, mip), w);
+    }
+    lower = upper;
+  }
+  return 0.0;
+}
+
+vec3 toonprepHatching(vec3 lit, vec3 diffuse, vec2 meshUv) {
+  float shade = clamp(dot(diffuse, vec3(0.2126, 0.7152, 0.0722)), 0.0, 1.0);
+  vec2 uv = hatchScreenSpace ? gl_FragCoord.xy / hatchTilePixels : meshUv * hatchUvScale;
+  uv.y = -uv.y;  // v grows downward, as the TAM's rows
+  vec2 texels = uv * tamSize;
+  float footprint = max(length(dFdx(texels)), length(dFdy(texels)));
+  int mip = clamp(int(floor(log2(max(footprint, 1e-6)) + 0.5)), 0, tamMips - 1);
+  return mix(lit, inkColor, toonprepTamInk(1.0 - shade, uv, mip));
+}
+
+float toonprepBayer8(ivec2 p) {
+  int x = p.x & 7;
+  int y = p.y & 7;
+  int xy = x ^ y;
+  int index = ((xy & 1) << 5) | ((y & 1) << 4) | ((xy & 2) << 2) | ((y & 2) << 1) | ((xy & 4) >> 1) | ((y & 4) >> 2);
+  return (float(index) + 0.5) / 64.0;
+}
+
+vec3 toonprepDither(vec3 c) {
+  float v = dot(c, vec3(0.2126, 0.7152, 0.0722));
+  ivec2 p = ivec2(gl_FragCoord.xy);
+  float threshold;
+  if (ditherBlueNoise) {
+    ivec2 size = textureSize(blueNoise, 0);
+    threshold = texelFetch(blueNoise, ivec2(p.x % size.x, p.y % size.y), 0).r;
+  } else {
+    threshold = toonprepBayer8(ivec2(p.x, 7 - (p.y & 7)));
+  }
+  return v > threshold ? paperColor : inkColor;
+}
+`;
+
 const TOON_FRAGMENT = /* glsl */ `
 #include <color_pars_fragment>
 #include <logdepthbuf_pars_fragment>
@@ -545,7 +625,7 @@ varying vec2 vToonUv;
 #ifdef TOONPREP_SHADOW_OFFSET
 varying float vShadowOffset;
 #endif
-
+${STYLE_PARS}
 void main() {
   #include <logdepthbuf_fragment>
   vec4 base = baseColorFactor;
@@ -586,6 +666,8 @@ void main() {
     float R = smoothstep(rimRange.x, rimRange.y, 1.0 - max(dot(N, V), 0.0));
     c += R * rimColor;
   }
+  if (toonStyle == 1) c = toonprepHatching(base.rgb * lightColor, diffuse, vToonUv);
+  else if (toonStyle == 2) c = toonprepDither(c);
   gl_FragColor = vec4(c, 1.0);
   #include <colorspace_fragment>
 }
@@ -609,7 +691,76 @@ export const TOON_DEFAULTS = {
   rampScale: 1,
   rampV: 0.5,
   embeddedRamps: true,       // use the ramp bake-ramp --embed gave a material (ToonprepLoaderPlugin)
+  style: 'toon',             // 'toon' (bands / ramp), 'hatching' (needs tam), 'dither' (1-bit)
+  tam: null,                 // the tonal art map of bake-ramp --hatching: loadTam('tam.json') or tamAtlas(texture, listing)
+  hatchTilePixels: 256,      // hatching in screen space: pixels one TAM tile spans (1:1 at the TAM's size)
+  hatchUvScale: null,        // tiles per TEXCOORD_0 unit instead of screen space
+  dither: 'bayer',           // 'bayer' (8x8, computed in the shader) or 'blue-noise' (needs blueNoise)
+  blueNoise: null,           // a threshold map: thresholdTexture(values, w, h) or prepareThresholdTexture(texture)
+  inkColor: '#120e17',       // hatching and dither ink (sRGB)
+  paperColor: '#ffffff',     // dither paper (sRGB); hatching's paper is the surface colour
 };
+
+const STYLES = ['toon', 'hatching', 'dither'];
+const DITHERS = ['bayer', 'blue-noise'];
+
+/**
+ * The TAM `toonprep bake-ramp --hatching -o tam.png` writes (the atlas and its listing tam.json) as the toon
+ * material's hatching reads it: { texture, tones, size, mips: [{ y, size }] }. The atlas holds level k of mip m at
+ * texels (k * size, y_m) .. + size_m (row 0 on top); it is read texel by texel (nearest, no mips of its own, not
+ * flipped), so levels never bleed into each other and the strokes stay 1-bit.
+ */
+export function tamAtlas(texture, listing) {
+  const levels = listing && Array.isArray(listing.levels) ? listing.levels : [];
+  if (!levels.length || !Array.isArray(levels[0].tiles) || !levels[0].tiles.length) {
+    throw new Error('toonprep: not a bake-ramp --hatching listing (no levels with tiles)');
+  }
+  const tiles = levels[0].tiles;
+  const size = tiles[0].size;
+  const laidOut = levels.length <= 16 && tiles.length <= 16 && levels.every((level, k) => level.tiles.length === tiles.length
+    && level.tiles.every((tile, m) => tile.x === k * size && tile.y === tiles[m].y && tile.size === tiles[m].size));
+  if (!laidOut) throw new Error('toonprep: the listing is not an atlas of bake-ramp --hatching (levels side by side, mips top to bottom)');
+  texture.magFilter = NearestFilter;
+  texture.minFilter = NearestFilter;
+  texture.generateMipmaps = false;
+  texture.flipY = false;
+  texture.needsUpdate = true;
+  return { texture, tones: levels.map((level) => level.tone), size, mips: tiles.map((tile) => ({ y: tile.y, size: tile.size })) };
+}
+
+/** Fetches a bake-ramp --hatching listing (tam.json) and the atlas it names (or `image`): tamAtlas of them. */
+export async function loadTam(url, { image = null } = {}) {
+  const base = new URL(url, globalThis.location ? globalThis.location.href : undefined);
+  const response = await fetch(base);
+  if (!response.ok) throw new Error(`toonprep: ${url}: HTTP ${response.status}`);
+  const listing = await response.json();
+  const texture = await new TextureLoader().loadAsync(new URL(image || listing.image, base).href);
+  return tamAtlas(texture, listing);
+}
+
+/** A threshold map for the 'blue-noise' dither from values in [0, 1] (rows top first, as
+ * toonprep.ramp.dither.blue_noise), stored 8-bit as the previewer stores it. */
+export function thresholdTexture(values, width, height) {
+  const data = new Uint8Array(width * height);
+  for (let i = 0; i < data.length; i += 1) data[i] = Math.floor(Math.min(Math.max(values[i], 0), 1) * 255 + 0.5);
+  const texture = new DataTexture(data, width, height, RedFormat, UnsignedByteType);
+  texture.unpackAlignment = 1;
+  return prepareThresholdTexture(texture);
+}
+
+/** A greyscale threshold image (a loaded PNG: red channel) as the dither reads it: nearest, not flipped. */
+export function prepareThresholdTexture(texture) {
+  texture.magFilter = NearestFilter;
+  texture.minFilter = NearestFilter;
+  texture.generateMipmaps = false;
+  texture.flipY = false;
+  texture.needsUpdate = true;
+  return texture;
+}
+
+function padded(values, length, fill) {
+  return Array.from({ length }, (_, i) => (i < values.length ? values[i] : fill));
+}
 
 function srgbColor(value) {
   return Array.isArray(value) ? new Color().setRGB(value[0], value[1], value[2], SRGBColorSpace) : new Color(value);
@@ -629,15 +780,54 @@ export function prepareRampTexture(texture, { srgb = true } = {}) {
 const WHITE = new DataTexture(new Uint8Array([255, 255, 255, 255]), 1, 1, RGBAFormat);
 WHITE.needsUpdate = true;
 
+/** Throws (one message naming the fix) where the settings' style lacks its input or names no style. */
+function checkStyle(settings) {
+  const style = STYLES.indexOf(settings.style);
+  if (style < 0) throw new Error(`toonprep: style must be one of ${STYLES.join(', ')}, got ${settings.style}`);
+  if (!DITHERS.includes(settings.dither)) throw new Error(`toonprep: dither must be one of ${DITHERS.join(', ')}, got ${settings.dither}`);
+  if (style === 1 && !settings.tam) {
+    throw new Error("toonprep: style 'hatching' needs a tam: loadTam('tam.json') of toonprep bake-ramp --hatching -o tam.png");
+  }
+  if (style === 2 && settings.dither === 'blue-noise' && !settings.blueNoise) {
+    throw new Error("toonprep: dither 'blue-noise' needs blueNoise: thresholdTexture(values, width, height)");
+  }
+}
+
+/** The style uniforms (shaders/hatching.glsl, shaders/dither.glsl) from checked settings. */
+function setStyle(u, settings) {
+  u.toonStyle.value = STYLES.indexOf(settings.style);
+  const tam = settings.tam;
+  if (tam) {
+    u.tam.value = tam.texture;
+    u.tamLevels.value = tam.tones.length;
+    u.tamTones.value = padded(tam.tones, 16, 1);
+    u.tamMips.value = tam.mips.length;
+    u.tamSize.value = tam.size;
+    u.tamMipRows.value = padded(tam.mips.map((m) => m.y), 16, 0);
+    u.tamMipSizes.value = padded(tam.mips.map((m) => m.size), 16, 1);
+  }
+  u.hatchScreenSpace.value = settings.hatchUvScale === null || settings.hatchUvScale === undefined;
+  u.hatchTilePixels.value = settings.hatchTilePixels;
+  u.hatchUvScale.value = settings.hatchUvScale ?? 1;
+  u.inkColor.value.copy(srgbColor(settings.inkColor));
+  u.paperColor.value.copy(srgbColor(settings.paperColor));
+  u.ditherBlueNoise.value = settings.dither === 'blue-noise';
+  u.blueNoise.value = settings.blueNoise || WHITE;
+}
+
 /**
  * Replaces the material of every Mesh under `object3d` (hulls, InstancedMesh and BatchedMesh excepted) by the toon
  * surface of shaders/toon.frag:
  * bands with the ambient floor (or a ramp), hard specular, Fresnel rim, base colour = colour factor * map * COLOR_0
- * (COLOR_0 is left out when it holds the outline normal, preset liltoon). Settings are TOON_DEFAULTS' keys;
- * colours sRGB except lightColor. Returns { materials, set(changes), dispose() } (dispose restores the materials).
+ * (COLOR_0 is left out when it holds the outline normal, preset liltoon); or, with style 'hatching' / 'dither',
+ * shaders/hatching.glsl / dither.glsl on the same diffuse term (tam: loadTam; blueNoise: thresholdTexture).
+ * Settings are TOON_DEFAULTS' keys; colours sRGB except lightColor. A style missing its input throws, before any
+ * material is replaced (set: before anything changes). Returns { materials, set(changes), dispose() } (dispose
+ * restores the materials).
  */
 export function applyToonShading(object3d, options = {}) {
   const settings = { ...TOON_DEFAULTS, ...options };
+  checkStyle(settings);  // before any material is replaced
   const shared = {
     lightDirection: { value: new Vector3() },
     lightColor: { value: new Color() },
@@ -650,6 +840,21 @@ export function applyToonShading(object3d, options = {}) {
     rim: { value: false },
     rimRange: { value: new Vector2() },
     rimColor: { value: new Color() },
+    toonStyle: { value: 0 },
+    tam: { value: WHITE },
+    tamLevels: { value: 1 },
+    tamTones: { value: padded([], 16, 1) },
+    tamMips: { value: 1 },
+    tamSize: { value: 1 },
+    tamMipRows: { value: padded([], 16, 0) },
+    tamMipSizes: { value: padded([], 16, 1) },
+    hatchScreenSpace: { value: true },
+    hatchTilePixels: { value: 256 },
+    hatchUvScale: { value: 1 },
+    inkColor: { value: new Color() },
+    paperColor: { value: new Color() },
+    ditherBlueNoise: { value: false },
+    blueNoise: { value: WHITE },
   };
   const replaced = new Map(); // mesh -> original material
   const cache = new Map();    // original material + variant -> toon material
@@ -661,7 +866,9 @@ export function applyToonShading(object3d, options = {}) {
       || Boolean(masks && masks.channel === 'COLOR_0');
     const vertexColors = Boolean(geometry.attributes.color) && !colorIsData && original.vertexColors !== false;
     const flat = !geometry.attributes.normal;
-    const offset = masks && masks.offset ? `${masks.attribute}.${masks.offset}` : '';
+    // bake-outline-normals wrote the masks' set since: its rgb is the outline normal, an offset there is superseded
+    const superseded = Boolean(masks && outline && Array.isArray(outline.channels) && outline.channels.includes(masks.channel));
+    const offset = masks && masks.offset && !superseded ? `${masks.attribute}.${masks.offset}` : '';
     const key = `${vertexColors}|${flat}|${offset}`;
     let variants = cache.get(original);
     if (!variants) cache.set(original, (variants = new Map()));
@@ -714,6 +921,7 @@ export function applyToonShading(object3d, options = {}) {
     shared.rim.value = Boolean(settings.rim);
     shared.rimRange.value.set(settings.rimRange[0], settings.rimRange[1]);
     shared.rimColor.value.copy(srgbColor(settings.rimColor));
+    setStyle(shared, settings);
     for (const material of toonMaterials) {
       const own = settings.embeddedRamps ? embeddedRamp(material.userData.toonprepSource) : undefined;
       const ramp = settings.ramp
@@ -734,6 +942,7 @@ export function applyToonShading(object3d, options = {}) {
     materials: toonMaterials,
     uniforms: shared,
     set(changes) {
+      checkStyle({ ...settings, ...changes });  // a refused change changes nothing
       Object.assign(settings, changes);
       update();
     },
