@@ -22,10 +22,11 @@ CHUNK_JSON = 0x4E4F534A
 CHUNK_BIN = 0x004E4942
 
 
-def parse_glb(data: bytes) -> tuple[dict[str, Any], bytes | None]:
+def parse_glb(data: bytes | memoryview) -> tuple[dict[str, Any], bytes | memoryview | None]:
     """Split a GLB file into its JSON dict and its BIN chunk (``None`` when absent).
 
-    The BIN chunk is returned whole, padding included, so that writing it back is bit-exact.
+    The BIN chunk is returned whole, padding included, so that writing it back is bit-exact. It is a slice of
+    ``data``: a copy when ``data`` is ``bytes``, a view of it without a copy when ``data`` is a memoryview.
     """
     if len(data) < 12:
         raise ToonprepError("not a GLB file: shorter than the 12-byte header")
@@ -36,7 +37,7 @@ def parse_glb(data: bytes) -> tuple[dict[str, Any], bytes | None]:
         raise ToonprepError(f"unsupported GLB version {version} (only glTF 2.0 is supported)")
     if length > len(data):
         raise ToonprepError(f"truncated GLB: header says {length} bytes, file has {len(data)}")
-    chunks: list[tuple[int, bytes]] = []
+    chunks: list[tuple[int, bytes | memoryview]] = []
     offset = 12
     while offset < length:
         if offset + 8 > length:
@@ -51,7 +52,7 @@ def parse_glb(data: bytes) -> tuple[dict[str, Any], bytes | None]:
         offset = start + chunk_length
     if not chunks or chunks[0][0] != CHUNK_JSON:
         raise ToonprepError("GLB has no JSON chunk first")
-    document = parse_json(chunks[0][1])
+    document = parse_json(bytes(chunks[0][1]))
     binary = None
     if len(chunks) > 1 and chunks[1][0] == CHUNK_BIN:
         binary = chunks[1][1]

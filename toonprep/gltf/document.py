@@ -1,7 +1,9 @@
 """The lossless glTF 2.0 document.
 
 A :class:`Document` owns the glTF JSON as plain dicts and lists, the bytes of every buffer exactly as read, and
-the bytes of the buffer views toonprep itself adds ("owned" views, named ``"toonprep"``). Loading and saving
+the bytes of the buffer views toonprep itself adds ("owned" views, named ``"toonprep"``). Bytes are never changed
+in place: a buffer or an owned view is ``bytes`` or a read-only ``memoryview`` (a .glb's BIN chunk and the owned
+views lifted out of it are views of the file's bytes, not copies), replaced whole when it changes. Loading and saving
 with no edit gives equal JSON and, for .glb, the same BIN bytes. New data never rewrites existing bytes: owned
 views are appended after the original data when saving. Owned views and accessors that nothing references any
 more are dropped on save, and a file written by toonprep has its owned views lifted back out on load, so running
@@ -55,15 +57,31 @@ DEFAULT_SIZE_LIMIT = 4 << 30
 class Document:
     """A glTF asset: ``json`` (plain dicts), buffer bytes, owned views, and where it came from."""
 
-    def __init__(self, gltf: dict[str, Any], buffers: list[bytes], base_dir: Path, source: Path | None = None):
+    def __init__(self, gltf: dict[str, Any], buffers: list[bytes | memoryview], base_dir: Path,
+                 source: Path | None = None):
         self.json: dict[str, Any] = gltf
-        self.buffers: list[bytes] = buffers
+        self.buffers: list[bytes | memoryview] = buffers  # read-only, never changed in place
         self.base_dir = base_dir
         self.source = source
         self.allow_outside = False
         self.from_glb = False  # read from a GLB (its data-URI images stay as they are in a GLB output)
         self.notes: list[str] = []  # things the user should hear about (decoded compression, ...)
-        self._owned: dict[int, bytes] = {}
+        self._owned: dict[int, bytes | memoryview] = {}
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Document:
+        """A copy whose JSON and notes are copied; buffers and owned views are shared, as they are immutable
+        (read-only views cannot be copied by :mod:`copy`, and need not be)."""
+        clone = object.__new__(type(self))
+        memo[id(self)] = clone
+        for name, value in vars(self).items():
+            if name == "buffers":
+                value = list(value)
+            elif name == "_owned":
+                value = dict(value)
+            else:
+                value = copy.deepcopy(value, memo)
+            setattr(clone, name, value)
+        return clone
 
     # ----------------------------------------------------------------------------------------------- loading
     @classmethod
@@ -78,7 +96,7 @@ class Document:
             raise ToonprepError(f"{path.name} is empty: not a glTF file")
         binary = None
         if data[:4] == container.GLB_MAGIC:
-            gltf, binary = container.parse_glb(data)
+            gltf, binary = container.parse_glb(memoryview(data))  # the BIN chunk: a view of the file, no copy
         elif data.lstrip()[:1] == b"{" or data[:3] == b"\xef\xbb\xbf":
             gltf = container.parse_json(data)
         else:
@@ -117,7 +135,7 @@ class Document:
         if unsupported:
             raise ToonprepError(f"the file requires extension(s) toonprep cannot honour: {', '.join(unsupported)}")
 
-    def _load_buffers(self, binary: bytes | None, limit: int) -> None:
+    def _load_buffers(self, binary: memoryview | None, limit: int) -> None:
         for i, buffer in enumerate(self.json.get("buffers", [])):
             declared = buffer.get("byteLength")
             if not isinstance(declared, int) or declared < 0:
@@ -190,11 +208,12 @@ class Document:
                     raise ToonprepError(f"accessor {i} sparse {part} read past the end of bufferView {v}")
 
     def _lift_owned_views(self) -> None:
-        """Take the bytes of views a previous toonprep run wrote out of their buffer, and drop its buffer."""
+        """Take the bytes of views a previous toonprep run wrote out of their buffer, and drop its buffer. The
+        lifted views and the buffer left are views of the bytes read (no copy)."""
         views = self.json.get("bufferViews", [])
         owned = [i for i, v in enumerate(views) if v.get("name") == OWNED]
         for i in owned:
-            self._owned[i] = bytes(self.view_bytes(i))
+            self._owned[i] = self.view_bytes(i)
         for b in range(len(self.buffers)):
             mine = [views[i] for i in owned if views[i]["buffer"] == b]
             if not mine:
@@ -209,7 +228,7 @@ class Document:
                 default=0,
             )
             if others_end <= start:
-                self.buffers[b] = self.buffers[b][:start]
+                self.buffers[b] = memoryview(self.buffers[b])[:start]
                 buffer = self.json["buffers"][b]
                 buffer["byteLength"] = min(buffer["byteLength"], start)  # what is left once the views are lifted
                 for view in mine:  # the length the buffer declared before toonprep padded and appended to it
