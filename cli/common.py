@@ -133,12 +133,14 @@ def check_output(args: argparse.Namespace) -> Path:
         raise ToonprepError(f"output must end in .glb or .gltf, not {target.name!r}")
     if target.is_dir():
         raise ToonprepError(f"output {str(target)!r} is a folder: give a file name ending in .glb or .gltf")
+    check_folder_can_be_made(target.parent, target)
     return target
 
 
-def distinct_paths(outputs: dict[str, Path | None], inputs: dict[str, Path | None]) -> None:
-    """Refuse, before any work, two outputs that are one file, or an output that is an input (``{option: path}``,
-    ``None`` for an option not given): writing would silently lose one of them."""
+def check_outputs(outputs: dict[str, Path | None], inputs: dict[str, Path | None]) -> None:
+    """Refuse, before any work, outputs (``{option: path}``, ``None`` for an option not given) that cannot be written
+    as asked: two that are one file, one that is an input (writing would silently lose one of them), one that is a
+    folder, or one whose folder cannot be made because a file stands where a folder of its path goes."""
     import os
 
     seen: dict[str, str] = {os.path.realpath(p): f"the input {name}" for name, p in inputs.items() if p is not None}
@@ -149,6 +151,18 @@ def distinct_paths(outputs: dict[str, Path | None], inputs: dict[str, Path | Non
         if key in seen:
             raise ToonprepError(f"{name} {str(path)!r} is {seen[key]}: give another path")
         seen[key] = f"the output {name}"
+        if path.is_dir():
+            raise ToonprepError(f"{name} {str(path)!r} is a folder: give a file name")
+        check_folder_can_be_made(path.parent, path)
+
+
+def check_folder_can_be_made(folder: Path, target: Path | None = None) -> None:
+    """Refuse ``folder`` (where ``target`` goes) when a file stands in the way of it or of one of its parents."""
+    existing = folder
+    while not existing.exists() and existing.parent != existing:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ToonprepError(f"cannot write {str(target or folder)!r}: {str(existing)!r} is a file, not a folder")
 
 
 def load_document(args: argparse.Namespace, ui: UI) -> Document:

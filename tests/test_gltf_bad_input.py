@@ -6,6 +6,7 @@ import json
 import struct
 import subprocess
 import sys
+from pathlib import Path
 
 import meshes
 import numpy as np
@@ -14,8 +15,40 @@ import pytest
 from toonprep.gltf import container
 from toonprep_cli.main import main
 
-#: Commands that read a file; each bad input must fail the same way in all of them.
-READERS = ["inspect"]
+STROKES = '{"format": "toonprep-strokes", "version": 1, "space": "world", "strokes": []}'
+PIPELINE = '[[step]]\nname = "bake-outline-normals"\n'
+
+#: Every command that reads a glTF file, as argv with {IN} (the bad file), {OUT} (a folder for outputs), {GOOD} (a
+#: sound file, for commands that read two) and {STROKES} / {PIPELINE}: each bad input must fail the same way in all.
+COMMANDS = {
+    "inspect": ["inspect", "{IN}"],
+    "check": ["check", "{IN}"],
+    "check-against": ["check", "{GOOD}", "--against", "{IN}"],
+    "bake-outline-normals": ["bake-outline-normals", "{IN}", "-o", "{OUT}/a.glb"],
+    "bake-masks": ["bake-masks", "{IN}", "--outline-width", "curvature", "-o", "{OUT}/a.glb"],
+    "build-adjacency": ["build-adjacency", "{IN}", "-o", "{OUT}/a.glb", "--sidecar", "{OUT}/side"],
+    "extract-edges": ["extract-edges", "{IN}", "-o", "{OUT}/a.gltf"],
+    "transfer-normals": ["transfer-normals", "{IN}", "--proxy", "sphere", "-o", "{OUT}/a.glb"],
+    "transfer-normals-proxy": ["transfer-normals", "{GOOD}", "--proxy", "mesh:{IN}", "-o", "{OUT}/a.glb"],
+    "edit-normals": ["edit-normals", "{IN}", "smooth", "2", "-o", "{OUT}/a.glb"],
+    "bake-ramp-embed": ["bake-ramp", "--bands", "3", "-o", "{OUT}/r.png", "--embed", "{IN}", "--material", "0",
+                        "--embed-output", "{OUT}/e.glb"],
+    "preview": ["preview", "{IN}", "-o", "{OUT}/p.png", "--size", "64x48"],
+    "preview-compare": ["preview", "{GOOD}", "--compare", "{IN}", "-o", "{OUT}/p.png", "--turntable", "2", "--gif",
+                        "{OUT}/t.gif", "--size", "64x48"],
+    "paint": ["paint", "{IN}", "--strokes", "{STROKES}", "-o", "{OUT}/a.glb"],
+    "paint-screenshot": ["paint", "{IN}", "--screenshot", "{OUT}/s.png", "--size", "64x48"],
+    "view-export": ["view", "{IN}", "--web", "--export", "{OUT}/web"],
+    "run": ["run", "{PIPELINE}", "{IN}", "-o", "{OUT}/build"],
+}
+#: Inputs a command does not read, so it cannot see they are bad: embed-ramp adds a texture to a material and
+#: keeps every accessor as it is (lossless), and view --export copies the model for three.js, so neither decodes
+#: index or position values; inspect and check report NaN positions (tested in test_check.py and below); run takes
+#: a folder as a folder of inputs.
+NOT_READ = {("index_out_of_range", "bake-ramp-embed"), ("nan_positions", "bake-ramp-embed"),
+            ("index_out_of_range", "view-export"), ("nan_positions", "view-export"),
+            ("nan_positions", "inspect"), ("nan_positions", "check"), ("nan_positions", "check-against"),
+            ("a_folder", "run")}
 
 
 def _cube_parts():
@@ -137,22 +170,176 @@ def case_required_extension(tmp_path):
     return _glb(tmp_path, gltf, binary), "EXT_made_up_geometry"
 
 
+def case_json_wrong_type_count(tmp_path):
+    gltf, binary = _cube_parts()
+    gltf["accessors"][0]["count"] = "eight"
+    return _glb(tmp_path, gltf, binary), "accessor 0 has an invalid count"
+
+
+def case_json_wrong_type_primitives(tmp_path):
+    gltf, binary = _cube_parts()
+    gltf["meshes"][0]["primitives"] = {"0": gltf["meshes"][0]["primitives"][0]}
+    return _glb(tmp_path, gltf, binary), "mesh 0 must have a primitives array of objects"
+
+
+def case_json_wrong_type_accessors(tmp_path):
+    gltf, binary = _cube_parts()
+    gltf["accessors"] = {"0": gltf["accessors"][0]}
+    return _glb(tmp_path, gltf, binary), "'accessors' must be an array"
+
+
+def case_json_wrong_type_node_mesh(tmp_path):
+    gltf, binary = _cube_parts()
+    gltf["nodes"] = [{"mesh": "0"}]
+    return _glb(tmp_path, gltf, binary), "node 0 names mesh '0', which does not exist"
+
+
+def case_json_not_an_object(tmp_path):
+    (tmp_path / "x.gltf").write_text("[1, 2, 3]")
+    return tmp_path / "x.gltf", "not a glTF file"
+
+
+def case_json_not_utf8(tmp_path):
+    (tmp_path / "x.gltf").write_bytes(b'{"asset": {"version": "2.0\xff"}}')
+    return tmp_path / "x.gltf", "not valid UTF-8"
+
+
+def case_accessor_index_out_of_range(tmp_path):
+    gltf, binary = _cube_parts()
+    gltf["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 99
+    return _glb(tmp_path, gltf, binary), "names accessor 99, which does not exist"
+
+
+def case_nan_positions(tmp_path):
+    gltf, binary = _cube_parts()
+    data = bytearray(binary)
+    offset = gltf["bufferViews"][gltf["accessors"][0]["bufferView"]].get("byteOffset", 0)
+    struct.pack_into("<f", data, offset, float("nan"))
+    return _glb(tmp_path, gltf, bytes(data)), "1 NaN or infinite positions"
+
+
+def case_zero_length_buffer(tmp_path):
+    gltf, _ = _cube_parts()
+    gltf["buffers"][0]["byteLength"] = 0
+    return _glb(tmp_path, gltf, b""), "reads past the end of buffer 0"
+
+
+def case_gltf_without_its_bin(tmp_path):
+    gltf, _ = _cube_parts()
+    gltf["buffers"][0]["uri"] = "x.bin"
+    (tmp_path / "x.gltf").write_text(json.dumps(gltf))
+    return tmp_path / "x.gltf", "cannot read 'x.bin': No such file or directory"
+
+
+def case_a_folder(tmp_path):
+    (tmp_path / "x.glb").mkdir()
+    return tmp_path / "x.glb", "Is a directory"
+
+
+def case_missing(tmp_path):
+    return tmp_path / "missing.glb", "No such file or directory"
+
+
+def case_glTF_1(tmp_path):
+    (tmp_path / "x.gltf").write_text('{"asset": {"version": "1.0"}}')
+    return tmp_path / "x.gltf", "unsupported glTF version '1.0'"
+
+
 CASES = [value for name, value in sorted(globals().items()) if name.startswith("case_")]
 
 
-@pytest.mark.parametrize("command", READERS)
-@pytest.mark.parametrize("case", CASES, ids=lambda c: c.__name__[5:])
-def test_bad_input_is_one_line_exit_2_no_output(case, command, tmp_path, capsys):
-    path, expected = case(tmp_path)
-    before = sorted(p.name for p in path.parent.iterdir())
-    status = main([command, str(path)])
-    captured = capsys.readouterr()
+def _snapshot(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None for p in sorted(folder.rglob("*"))}
+
+
+@pytest.fixture(scope="module")
+def helpers(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("helpers")
+    meshes.cube_document().save(folder / "good.glb")
+    (folder / "strokes.json").write_text(STROKES)
+    (folder / "pipeline.toml").write_text(PIPELINE)
+    return {"GOOD": folder / "good.glb", "STROKES": folder / "strokes.json", "PIPELINE": folder / "pipeline.toml"}
+
+
+def _one_error_line(command: str, status: int, captured) -> str:
+    """Exit 2, one ``toonprep: error:`` line, no traceback, nothing on stdout; returns the error line. (run first
+    names each failed file in a warning and prints its batch summary on stdout.)"""
     lines = captured.err.strip().splitlines()
-    assert status == 2
+    if command == "run":
+        lines = [line for line in lines if not line.startswith("toonprep: warning: ")]
+    assert status == 2, captured.err
     assert len(lines) == 1 and lines[0].startswith("toonprep: error: "), captured.err
-    assert expected in lines[0]
     assert "Traceback" not in captured.err + captured.out
-    assert sorted(p.name for p in path.parent.iterdir()) == before  # no output, no temp file left
+    assert captured.out == "" or command == "run", captured.out
+    return lines[0]
+
+
+PAIRS = [(case, command) for case in CASES for command in COMMANDS if (case.__name__[5:], command) not in NOT_READ]
+
+
+@pytest.mark.parametrize(("case", "command"), PAIRS, ids=[f"{c.__name__[5:]}-{m}" for c, m in PAIRS])
+def test_bad_input_is_one_line_exit_2_no_output(case, command, tmp_path, capsys, helpers):
+    path, expected = case(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    values = {"IN": str(path), "OUT": str(out), **{k: str(v) for k, v in helpers.items()}}
+    before = _snapshot(tmp_path)
+    status = main([part.format(**values) for part in COMMANDS[command]])
+    captured = capsys.readouterr()
+    line = _one_error_line(command, status, captured)
+    # the reason, or (for a second file named on the command line, and run's per-file warning) the file
+    told = captured.err if command == "run" else line
+    assert expected in told or (command in ("run", "transfer-normals-proxy") and str(path) in told), told
+    after = _snapshot(tmp_path)
+    if command == "run":  # the batch's cache folder (its bookkeeping) may be made; no output file
+        after = {k: v for k, v in after.items() if ".toonprep-cache" not in k and k != "out/build"}
+    assert after == before  # no output, no temporary file, the input as it was
+
+
+#: Every output a command writes to a path it is given: argv with {IN} (a sound input), {STROKES} and {O} (the
+#: output under test), and the suffix that output takes.
+WRITERS = {
+    "bake-outline-normals": (["bake-outline-normals", "{IN}", "-o", "{O}"], ".glb"),
+    "bake-masks": (["bake-masks", "{IN}", "--outline-width", "curvature", "-o", "{O}"], ".glb"),
+    "build-adjacency": (["build-adjacency", "{IN}", "-o", "{O}"], ".glb"),
+    "extract-edges": (["extract-edges", "{IN}", "-o", "{O}"], ".gltf"),
+    "transfer-normals": (["transfer-normals", "{IN}", "--proxy", "sphere", "-o", "{O}"], ".glb"),
+    "edit-normals": (["edit-normals", "{IN}", "smooth", "2", "-o", "{O}"], ".glb"),
+    "paint": (["paint", "{IN}", "--strokes", "{STROKES}", "-o", "{O}"], ".glb"),
+    "bake-ramp": (["bake-ramp", "--bands", "3", "-o", "{O}"], ".png"),
+    "bake-ramp-embed": (["bake-ramp", "--bands", "3", "--embed", "{IN}", "--material", "0", "--embed-output", "{O}"],
+                        ".glb"),
+    "preview": (["preview", "{IN}", "-o", "{O}", "--size", "64x48"], ".png"),
+    "preview-gif": (["preview", "{IN}", "--turntable", "2", "--gif", "{O}", "--size", "64x48"], ".gif"),
+    "paint-screenshot": (["paint", "{IN}", "--screenshot", "{O}", "--size", "64x48"], ".png"),
+}
+
+
+def _bad_output(where: str, folder: Path, source: Path, suffix: str) -> Path:
+    """The output path of each kind of mistake (making what stands in its way)."""
+    if where == "the-input":  # without --in-place
+        return source
+    if where == "a-folder":
+        (folder / f"taken{suffix}").mkdir()
+        return folder / f"taken{suffix}"
+    if where == "under-a-file":
+        (folder / "file").write_text("a file, not a folder")
+        return folder / "file" / f"x{suffix}"
+    return folder / "x.obj"  # wrong-suffix
+
+
+@pytest.mark.parametrize("where", ["the-input", "a-folder", "under-a-file", "wrong-suffix"])
+@pytest.mark.parametrize("command", WRITERS)
+def test_a_bad_output_path_is_one_line_exit_2_nothing_written(command, where, tmp_path, capsys, helpers):
+    source = tmp_path / "in.glb"
+    meshes.cube_document().save(source)
+    template, suffix = WRITERS[command]
+    target = _bad_output(where, tmp_path, source, suffix)
+    before = _snapshot(tmp_path)
+    status = main([part.format(IN=source, STROKES=helpers["STROKES"], O=target) for part in template])
+    line = _one_error_line(command, status, capsys.readouterr())
+    assert target.name in line or str(target.parent) in line or "the input" in line, line  # it says which path
+    assert _snapshot(tmp_path) == before  # nothing written, the input as it was
 
 
 def test_nan_positions_are_reported_not_crashing(tmp_path, capsys):

@@ -203,9 +203,9 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
 
 def _distinct(args: argparse.Namespace, outputs: dict[str, Path | None]) -> None:
     """No output of bake-ramp is another output or one of its inputs (refused before any work)."""
-    from ..common import distinct_paths
+    from ..common import check_outputs
 
-    distinct_paths({"-o": args.output, "--preview": args.preview, **outputs},
+    check_outputs({"-o": args.output, "--preview": args.preview, **outputs},
                    {"--from": getattr(args, "from_file", None), "--embed": getattr(args, "embed", None)})
 
 
@@ -288,7 +288,6 @@ def _embed_target(args: argparse.Namespace) -> Path:
     require(
         target.suffix.lower() in (".glb", ".gltf"), f"--embed-output must end in .glb or .gltf, not {target.name!r}"
     )
-    require(not target.is_dir(), f"--embed-output {str(target)!r} is a folder: give a file name")
     return target
 
 

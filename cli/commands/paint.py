@@ -93,7 +93,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.preview.renderer import RenderOptions
     from toonprep.window import ViewState, display_problem
 
-    from ..common import distinct_paths, load_document, output_path, parse_floats, save_document
+    from ..common import check_outputs, load_document, output_path, parse_floats, save_document
 
     headless = args.strokes is not None or args.screenshot is not None
     require(args.record is None or not headless,
@@ -116,7 +116,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
             raise ToonprepError(f"paint opens a window and {problem}; replay a strokes file without one: "
                                 "--strokes FILE")
     output = output_path(args) if args.strokes is not None or not headless else None  # a bad -o: before any work
-    distinct_paths({"output": output, "--record": args.record, "--screenshot": args.screenshot},
+    check_outputs({"output": output, "--record": args.record, "--screenshot": args.screenshot},
                    {"INPUT": args.input, "--strokes": args.strokes})
     recovery = recovery_path(output) if output is not None and not headless else None
     doc = load_document(args, ui)

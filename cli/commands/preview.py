@@ -164,8 +164,11 @@ def render_options(args: argparse.Namespace) -> RenderOptions:
         require(args.ramp_scale > 0, f"--ramp-scale must be positive, got {args.ramp_scale}")
         path = Path(args.ramp)
         require(path.is_file(), f"ramp file {path} not found")
-        ramp = Ramp(decode_ramp(path.read_bytes()), half_lambert=args.ramp_indexing == "half-lambert",
-                    scale=args.ramp_scale)
+        try:
+            pixels = decode_ramp(path.read_bytes())
+        except ToonprepError:
+            raise ToonprepError(f"--ramp {str(path)!r} is not an image toonprep can read (a PNG ramp)") from None
+        ramp = Ramp(pixels, half_lambert=args.ramp_indexing == "half-lambert", scale=args.ramp_scale)
     depth_threshold, normal_threshold = parse_floats(args.edge_thresholds, 2, "--edge-thresholds")
     scaling = None
     if args.outline_distance_scaling is not None:
@@ -238,7 +241,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.preview.images import encode_gif, encode_png
     from toonprep.preview.views import render_views
 
-    from ..common import distinct_paths, load_document, parse_floats
+    from ..common import check_outputs, load_document, parse_floats
 
     require((args.turntable is None) == (args.gif is None), "--turntable N and --gif OUT.gif go together")
     require(args.turntable is None or 1 <= args.turntable <= 720, "--turntable needs 1..720 frames")
@@ -250,9 +253,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         output = args.input.with_name(args.input.stem + ".preview.png")
     require(output is None or output.suffix.lower() == ".png", f"-o must be a .png file, not {str(output)!r}")
     require(args.gif is None or args.gif.suffix.lower() == ".gif", f"--gif must be a .gif file, not {str(args.gif)!r}")
-    for path, what in ((output, "-o"), (args.gif, "--gif")):
-        require(path is None or not path.is_dir(), f"{what} {str(path)!r} is a folder: give a file name")
-    distinct_paths({"-o": output, "--gif": args.gif}, {"INPUT": args.input, "--compare": args.compare,
+    check_outputs({"-o": output, "--gif": args.gif}, {"INPUT": args.input, "--compare": args.compare,
                                                        "--ramp": Path(args.ramp) if args.ramp else None,
                                                        "--tam": args.tam})
     options = render_options(args)

@@ -47,6 +47,11 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     require(not (args.scheduler and args.jobs != 1), "--jobs is for local runs; with --scheduler the cluster decides")
     pipeline = load_pipeline(args.pipeline)
     plan = plan_outputs(pipeline, args.inputs, args.output)
+    if args.report is not None:  # refused before any work, not after the whole batch
+        from ..common import check_folder_can_be_made
+
+        require(not args.report.is_file(), f"--report {str(args.report)!r} is a file, not a folder")
+        check_folder_can_be_made(args.report)
     cache = Cache(args.cache if args.cache is not None else args.output / CACHE_FOLDER)
     if args.dry_run:
         return _dry_run(args, ui, plan, verdicts(pipeline, plan, cache, args.force))

@@ -240,7 +240,8 @@ def _mesh_proxy(source: str, space: str) -> MeshProxy:
 
     path, _, node_spec = source.partition("#")
     require(path != "", "mesh proxy needs a file: mesh:PROXY.glb[#node]")
-    require(Path(path).is_file(), f"mesh proxy file not found: {path}")
+    require(Path(path).exists(), f"mesh proxy file not found: {path}")
+    require(not Path(path).is_dir(), f"mesh proxy {path} is a directory, not a file")
     doc = load(path)
     nodes = doc.json.get("nodes", [])
     placed = [(i.mesh, i.world) for i in mesh_instances(doc)]
