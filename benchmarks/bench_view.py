@@ -1,10 +1,14 @@
 """Desktop window speed: frames per second while orbiting a 100,000-triangle model at 1280x720.
 
-Goal (llvmpipe, this machine): >= 20 frames/s while orbiting. Each frame is the whole path of the window: the
-preview's GLSL on the renderer thread (hull outline; no MSAA while a button is held, as the window draws a drag),
-read back, put into the VTK window texture and drawn (``ToonWindow.render``). Also prints the still frame (MSAA
-as ``--samples auto`` picks) that follows a release. Medians of N frames: the machine is shared, single frames
-vary. Runs on the current DISPLAY, or starts a private Xvfb when there is none.
+Goal (llvmpipe, this machine): >= 20 frames/s while orbiting. A drag is driven as the window's event loop drives
+it: pointer motion (``ToonWindow.drag``) then the timer's ``render()``, which shows the frame the renderer's thread
+finished while that thread draws the next (``ToonWindow._render_drag``); each frame is the whole path: the
+preview's GLSL (hull outline, no MSAA, ``Renderer.render(direct=True)``), read back, put into the VTK window
+texture and drawn. The rate is frames shown per second of wall time; CPU is the process's (both threads, llvmpipe's
+workers included) per frame shown. Then the parts alone: the renderer's frame (direct and the float path with its
+encode pass), VTK's upload and draw, the still frame (MSAA as ``--samples auto`` picks) that follows a release, and
+the drag at half the pixels a side (the fallback for slower machines). Medians: the machine is shared. Runs on the
+current DISPLAY, or starts a private Xvfb when there is none.
 
     python benchmarks/bench_view.py [--frames 60] [--size 1280x720] [--triangles 100000]
 """
@@ -84,6 +88,35 @@ def ensure_display() -> subprocess.Popen | None:
     return server
 
 
+def drag_rate(window, frames: int) -> tuple[float, float, list[float]]:
+    """Orbit for ``frames`` shown frames: (frames/s, CPU ms per frame, the intervals between shown frames)."""
+    window._drag = ("orbit", 0, 0)  # a button held
+    window.drag("orbit", 4.0, 0.5)
+    window.render()  # the first drag frame starts on the renderer's thread
+    shown, stamps = window.frames, []
+    wall, cpu = time.perf_counter(), time.process_time()
+    while len(stamps) < frames:
+        window.drag("orbit", 4.0, 0.5)  # the pointer moved since the last timer tick
+        window.render()
+        if window.frames != shown:
+            shown = window.frames
+            stamps.append(time.perf_counter())
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    window._drag = None
+    window.render()  # release: the still frame
+    return frames / wall, cpu / frames * 1000, list(np.diff(stamps))
+
+
+def median_ms(function, runs: int, window) -> float:
+    times = []
+    for _ in range(runs):
+        window.drag("orbit", 4.0, 0.0)
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times) * 1000
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
@@ -93,6 +126,8 @@ def main() -> None:
     width, height = (int(v) for v in args.size.split("x"))
     server = ensure_display()
     try:
+        import dataclasses
+
         from toonprep.preview.renderer import RenderOptions
         from toonprep.window import Panel, ToonWindow
 
@@ -101,41 +136,42 @@ def main() -> None:
             doc = load(path)
             window = ToonWindow([Panel(path.name, doc, path)], RenderOptions(size=(width, height), samples=None),
                                 show_hud=True)
+            window.auto_drag_scale = False  # measure each resolution as asked
             window.render()
             drawn = window.panels[0].scene.triangles
-            times = []
-            window._drag = ("orbit", 0, 0)  # a button held: the window's drag frames
-            for _ in range(args.frames):
-                window.drag("orbit", 4.0, 0.5)
-                start = time.perf_counter()
-                window.render()
-                times.append(time.perf_counter() - start)
-            window._drag = None
-            still = []
-            for _ in range(max(args.frames // 6, 3)):
-                window.drag("orbit", 4.0, 0.0)
-                start = time.perf_counter()
-                window.render()
-                still.append(time.perf_counter() - start)
-            renderer = window.renderer.renderer_name
-            samples = window.renderer.samples_for(window.panels[0].scene, window.options)
-            scale = window._drag_scale
-            shader = []  # the GLSL alone (renderer thread, read back included) at the drag frames' size
-            for _ in range(max(args.frames // 4, 3)):
-                window.drag("orbit", 4.0, 0.0)
-                start = time.perf_counter()
-                window.frame(fast=True, scale=scale)
-                shader.append(time.perf_counter() - start)
+            load_before = os.getloadavg()[0]
+            rate, cpu, gaps = drag_rate(window, args.frames)
+            runs = max(args.frames // 4, 3)
+            renderer, scene = window.renderer, window.panels[0].scene
+            fast = dataclasses.replace(window.options, samples=0)
+            direct = median_ms(lambda: window.on_gl(lambda: renderer.render(scene, window.camera(), fast,
+                                                                            direct=True)), runs, window)
+            float_path = median_ms(lambda: window.on_gl(lambda: renderer.render(scene, window.camera(), fast)),
+                                   runs, window)
+            image = window.frame(fast=True)
+
+            def vtk_part() -> None:
+                window._show(image)
+                window.window.Render()
+
+            vtk = median_ms(vtk_part, runs, window)
+            still = median_ms(window.render, max(args.frames // 10, 3), window)
+            samples = renderer.samples_for(scene, window.options)
+            window._drag_scale = 0.5
+            half_rate, half_cpu, _ = drag_rate(window, args.frames)
+            load_after = os.getloadavg()[0]
+            name = renderer.renderer_name
             window.close()
-            del window
-        orbit = statistics.median(times)
-        print(f"{drawn:,} triangles at {width}x{height} on {renderer}; load average {os.getloadavg()[0]:.1f} on "
-              f"{os.cpu_count()} cores")
-        print(f"orbit (no MSAA, {scale:g} of the pixels a side): median {orbit * 1000:.1f} ms/frame = "
-              f"{1 / orbit:.1f} frames/s (best {min(times) * 1000:.1f} ms, worst {max(times) * 1000:.1f} ms, "
-              f"{len(times)} frames); of which the shaders {statistics.median(shader) * 1000:.1f} ms")
-        print(f"still frame ({samples}x MSAA): median {statistics.median(still) * 1000:.1f} ms")
-        print(f"goal >= 20 frames/s while orbiting: {'met' if 1 / orbit >= 20 else 'NOT met'}")
+        print(f"{drawn:,} triangles at {width}x{height} on {name}; load average {load_before:.1f} before, "
+              f"{load_after:.1f} after, on {os.cpu_count()} cores")
+        print(f"orbit at full resolution (no MSAA): {rate:.1f} frames/s = {1000 / rate:.1f} ms a frame (interval "
+              f"median {statistics.median(gaps) * 1000:.1f} ms, worst {max(gaps) * 1000:.1f} ms, {len(gaps) + 1} "
+              f"frames); CPU {cpu:.1f} ms a frame")
+        print(f"  parts alone: renderer direct {direct:.1f} ms, renderer float path + encode {float_path:.1f} ms, "
+              f"VTK upload + draw + swap {vtk:.1f} ms")
+        print(f"orbit at half the pixels a side: {half_rate:.1f} frames/s; CPU {half_cpu:.1f} ms a frame")
+        print(f"still frame ({samples}x MSAA): median {still:.1f} ms")
+        print(f"goal >= 20 frames/s while orbiting at full resolution: {'met' if rate >= 20 else 'NOT met'}")
     finally:
         if server is not None:
             server.terminate()

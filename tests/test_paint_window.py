@@ -221,3 +221,42 @@ def test_a_gltf_with_external_images_paints_into_a_glb_that_embeds_them(tmp_path
     images = load(out).json["images"]
     assert images and all("uri" not in image and "bufferView" in image for image in images)
     assert load(out).image_bytes(0) == load(source).image_bytes(0)
+
+
+@pytest.mark.parametrize("channel, value, points", [
+    ("color.r", 0.0, [(140, 110), (160, 115), (180, 120)]),  # bake-masks' shadow offset 0: the ball darkens
+    ("color.a", 1.0, [(int(160 + 104 * np.cos(a)), int(120 + 104 * np.sin(a)))  # the width mask, 0.2..0.36 by
+                      for a in np.radians(np.linspace(120, 240, 9))]),  # curvature, to 1 along the left rim
+])
+def test_a_bake_masks_stroke_shows_in_the_toon_view_before_it_is_saved(xserver, tmp_path, channel, value,
+                                                                        points):  # noqa: F811
+    """Painting bake-masks' masks (COLOR_0 R offset, A width under --preset guilty-gear) with the toon shading on
+    changes the picture at once, and the picture is what the saved file renders."""
+    plain, model = tmp_path / "ball.glb", tmp_path / "gg.glb"
+    sphere_document().save(plain)
+    assert main(["bake-masks", str(plain), "-o", str(model), "--preset", "guilty-gear", "--shadow-offset", "ao",
+                 "--outline-width", "curvature", "--rays", "16", "-q"]) == 0
+    out = tmp_path / "gg.toon.glb"
+    window = paint_window(xserver, model, "--brush", "mask", "--mask-channel", channel, "--value", str(value),
+                          "--radius", "0.4", "--strength", "1")
+    try:
+        window.keys("h", "c")  # the mask brush starts on the mask view: c shows the toon shading
+        before = window.picture()
+        window.drag(*points)
+        live = window.picture()
+        assert not out.exists()  # nothing saved yet ...
+        assert changed(live, before) > 0.0015  # ... and the stroke shows
+        if channel == "color.r":  # an offset below 0.5 darkens
+            moved = np.abs(live.astype(int) - before.astype(int)).sum(axis=2) > 30
+            assert live[moved].astype(int).sum() < before[moved].astype(int).sum()
+        code, _, err = window.close("q")
+        assert code == 0, err
+    finally:
+        window.kill()
+    saved = load(out).primitives(False)[0].attribute("COLOR_0")[:, "rgba".index(channel[-1])]
+    assert np.isclose(saved.min() if value == 0.0 else saved.max(), value, atol=0.01)
+    shot = tmp_path / "saved.png"  # the saved file, rendered headless as the window draws it
+    assert main(["paint", str(out), "--screenshot", str(shot), "--size", SIZE, "-q"]) == 0
+    from PIL import Image
+
+    assert changed(live, np.asarray(Image.open(shot).convert("RGB"))) < 0.005

@@ -53,7 +53,8 @@ VIEW_KEYS = {
     "l": "light from the camera", "r": "start view", "h": "HUD on/off", "F12": "screenshot",
     "q": "close", "Escape": "close",
 }
-#: A still frame slower than this (seconds) makes the drag frames render half the pixels a side.
+#: Seconds a drag frame may take: when a drag's frames took more than 1.5 times this (median), the next drags
+#: render half the pixels a side.
 DRAG_FRAME_BUDGET = 1.0 / 20.0
 _MOUSE_HELP = "drag: orbit   shift+drag: pan   right drag/wheel: zoom   ctrl+drag: light"
 _TIME_STEP = 1.0 / 30.0
@@ -144,7 +145,13 @@ class ToonWindow:
         self._last_poll = 0.0
         self._last_tick = time.perf_counter()
         self.frames = 0
-        self._drag_scale = 1.0
+        self._drag_scale = 1.0  # drag frames' fraction of the window's pixels a side
+        self.auto_drag_scale = True  # drop to half when full-size drag frames turn out slower than the budget
+        self._drag_times: list[float] = []  # seconds from submitting each drag frame to having it (this drag)
+        self._pending: Any = None  # the drag frame the renderer's thread is drawing (a Future)
+        self._pending_since = 0.0
+        self._presenter: Any = None  # the XPresenter of drag frames, False where there is none
+        self._overlays: list = []
         self._gl = ThreadPoolExecutor(1, thread_name_prefix="toonprep-gl")
         self.renderer: Renderer = self.on_gl(Renderer)
         for panel in self.panels:
@@ -220,11 +227,16 @@ class ToonWindow:
 
     # ------------------------------------------------------------------------------------------------ pictures
     def frame(self, fast: bool = False, scale: float = 1.0) -> np.ndarray:
-        """The window's picture without overlays: (H, W, 4) uint8 sRGB, panels side by side (``fast``: no MSAA).
+        """The window's picture without overlays: (H, W, 4) uint8 sRGB, panels side by side (``fast``: a drag frame,
+        no MSAA, drawn by ``Renderer.render(direct=True)``).
 
         ``scale`` < 1 renders that fraction of the window's pixels a side (outline widths in pixels scaled alike), for
         the drag frames of a slow machine; the window stretches it. 1 is the picture ``preview_command`` renders.
         """
+        return self.on_gl(self.frame_job(fast, scale))
+
+    def frame_job(self, fast: bool = False, scale: float = 1.0) -> Callable[[], np.ndarray]:
+        """:meth:`frame` as a function for the renderer's thread: the camera, options and scenes are taken now."""
         width, height = self.panel_size
         options = dataclasses.replace(self.options, size=(max(int(width * scale), 1), max(int(height * scale), 1)))
         if fast:
@@ -233,15 +245,18 @@ class ToonWindow:
             options = dataclasses.replace(options, silhouette_width=options.silhouette_width * scale,
                                           outline_width=options.outline_width * (
                                               scale if options.outline_width_space == "screen" else 1.0))
-        camera = self.camera()
-        pictures = [self.on_gl(self.renderer.render, p.scene, camera, options) for p in self.panels]
-        image = pictures[0] if len(pictures) == 1 else np.concatenate(pictures, axis=1)
-        if scale != 1.0:
-            return image
-        width, height = self.options.size
-        if image.shape[1] != width:  # an odd width split in two: the last column repeats
-            image = np.concatenate([image, image[:, -1:]], axis=1)
-        return image[:height, :width]
+        camera, scenes, size, renderer = self.camera(), [p.scene for p in self.panels], self.options.size, self.renderer
+
+        def draw() -> np.ndarray:
+            pictures = [renderer.render(scene, camera, options, direct=fast) for scene in scenes]
+            image = pictures[0] if len(pictures) == 1 else np.concatenate(pictures, axis=1)
+            if scale != 1.0:
+                return image
+            if image.shape[1] != size[0]:  # an odd width split in two: the last column repeats
+                image = np.concatenate([image, image[:, -1:]], axis=1)
+            return image[: size[1], : size[0]]
+
+        return draw
 
     def preview_command(self) -> str:
         """The ``toonprep preview`` command line that renders the current picture (without overlays)."""
@@ -363,22 +378,88 @@ class ToonWindow:
         self._vtk_image.Modified()
 
     def render(self) -> None:
-        """Draw the frame (fast while a button is held) and the overlays into the window."""
+        """Draw the frame and the overlays into the window; while a button is held, :meth:`_render_drag`."""
         width, height = self.window.GetSize()
         if (width, height) != tuple(self.options.size) and width > 0 and height > 0:
             self.options = dataclasses.replace(self.options, size=(width, height))
-        dragging = self.interacting()
-        started = time.perf_counter()
-        image = self.frame(fast=dragging, scale=self._drag_scale if dragging else 1.0)
-        if not dragging:  # a still frame slower than 1/20 s: drag frames at half the pixels a side
-            self._drag_scale = 0.5 if time.perf_counter() - started > DRAG_FRAME_BUDGET else 1.0
+        if self.interacting():
+            self._render_drag()
+            return
+        if self._pending is not None:  # the drag ended: its last frame is superseded by the still one
+            self._pending.result()
+            self._pending = None
+        if self._drag_times:  # drag frames slower than the budget: the next drags draw half the pixels a side
+            slow = float(np.median(self._drag_times)) > DRAG_FRAME_BUDGET * 1.5
+            self._drag_scale = 0.5 if slow and self._drag_scale == 1.0 and self.auto_drag_scale else self._drag_scale
+            self._drag_times = []
+        self._dirty = False
+        self._present(self.frame())
+        self._update_overlays()
+        self.window.Render()
+        if self._presenter is not False:
+            self._capture_overlays()
+
+    def _render_drag(self) -> None:
+        """A drag frame, pipelined: the renderer's thread draws the next frame (for the camera now) while this
+        thread shows the one it finished, so the GL work and VTK's upload and swap overlap on the two threads. The
+        HUD stays as it was (VTK rasterises text anew when it changes)."""
+        image = None
+        if self._pending is not None:
+            image = self._pending.result()
+            self._drag_times.append(time.perf_counter() - self._pending_since)
+            self._pending = None
+        if self._dirty:
+            self._dirty = False
+            self._pending = self._gl.submit(self.frame_job(True, self._drag_scale))
+            self._pending_since = time.perf_counter()
+        if image is not None and not self._present_direct(image):
+            self._present(image)
+            self.window.Render()
+
+    def _present_direct(self, image: np.ndarray) -> bool:
+        """Show a drag frame of the window's size straight through X shared memory, with the overlays VTK drew on
+        the last still frame blended over it (:mod:`toonprep.xpresent`); False where that cannot be done."""
+        if self._presenter is None:
+            from toonprep.xpresent import XPresenter
+
+            self._presenter = XPresenter.open(_window_id(self.window)) or False
+        if not self._presenter or image.shape[1::-1] != tuple(self.window.GetSize()):
+            return False
+        if not self._presenter.show(image, self._overlays):
+            self._presenter = False
+            return False
+        self.frames += 1
+        return True
+
+    def _capture_overlays(self) -> None:
+        """The HUD and labels as VTK drew them (their text textures and screen boxes), for :meth:`_present_direct`."""
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+
+        from toonprep.xpresent import Overlay
+
+        self._overlays = []
+        height = self.window.GetSize()[1]
+        for actor in (self._hud, *self._labels):
+            texture = actor.GetTexture() if actor.GetVisibility() else None
+            picture = texture.GetInput() if texture is not None else None
+            if picture is None or picture.GetPointData().GetScalars() is None:
+                continue
+            columns, rows, _ = picture.GetDimensions()
+            box = [0.0] * 4
+            actor.GetBoundingBox(self._view, box)
+            x, y = actor.GetPositionCoordinate().GetComputedDisplayValue(self._view)
+            width, tall = int(round(box[1] - box[0])) + 1, int(round(box[3] - box[2])) + 1  # inclusive pixel box
+            texels = vtk_to_numpy(picture.GetPointData().GetScalars())
+            if texels.ndim != 2 or texels.shape[1] != 4 or width <= 0 or tall <= 0:
+                continue
+            rgba = texels.reshape(rows, columns, 4)[:tall, :width][::-1]  # VTK's rows run bottom up
+            left, bottom = x + int(round(box[0])), y + int(round(box[2]))
+            self._overlays.append(Overlay(left, height - (bottom + tall), np.ascontiguousarray(rgba)))
+
+    def _present(self, image: np.ndarray) -> None:
         self._texture.SetInterpolate(image.shape[1] != self.options.size[0])
         self._show(image)
-        if not dragging:  # text is rasterised anew when it changes: the HUD waits for the release
-            self._update_overlays()
-        self.window.Render()
         self.frames += 1
-        self._dirty = False
 
     def interacting(self) -> bool:
         """Whether a button is held (frames are drawn fast meanwhile)."""
@@ -441,6 +522,12 @@ class ToonWindow:
             return
         self._closed = True
         self.on_close()
+        if self._pending is not None:
+            self._pending.result()
+            self._pending = None
+        if self._presenter:
+            self._presenter.close()
+        self._presenter = False
         self.interactor.TerminateApp()
         self.window.Finalize()
         for panel in self.panels:
@@ -478,7 +565,7 @@ class ToonWindow:
         if self._watch and now - self._last_poll > 0.5:
             self._last_poll = now
             self._poll_files()
-        if self._dirty:
+        if self._dirty or self._pending is not None:
             self.render()
 
     def _poll_files(self) -> None:
@@ -697,6 +784,17 @@ class ToonWindow:
             self.state.morph[node] = weights
             self.rebuild()
         self._message = f"morph target {target} of node {node}: weight {weights[target]:.2f}"
+
+
+def _window_id(window: Any) -> int:
+    """The X window id of a VTK render window (0 when it has none: not X11, or not open)."""
+    handle = window.GetGenericWindowId() if hasattr(window, "GetGenericWindowId") else None
+    if isinstance(handle, str):  # SWIG's "_<hex>_p_void"
+        try:
+            return int(handle.split("_")[1], 16)
+        except (IndexError, ValueError):
+            return 0
+    return int(handle or 0)
 
 
 def _set_text(actor: Any, text: str) -> None:

@@ -37,6 +37,8 @@ PAINT_KEYS = {
     "c": "show toon shading / the mask channel", "n": "normal lines on/off",
     "z": "undo", "y": "redo", "s": "save", "q": "close (saves changes)",
 }
+#: The DrawItem field behind each renderer attribute that mask channels can feed.
+_ITEM_FIELDS = {"in_mask": "masks", "in_outline": "outline", "in_color": "colors"}
 #: A drag dabs again after this fraction of the radius of surface length.
 SPACING = 0.25
 _MASK_LOW, _MASK_HIGH = np.array([0.16, 0.05, 0.30]), np.array([0.80, 0.92, 1.0])
@@ -51,11 +53,16 @@ def mask_colours(values: np.ndarray) -> np.ndarray:
     return np.column_stack([rgb, np.ones(len(v))]).astype(np.float32)
 
 
-def session_items(session: PaintSession, display: str = "toon", channel: str = "color.a") -> list[tuple[DrawItem,
-                                                                                                         Any]]:
+#: A vertex stream of a draw item fed by mask channels: (attribute of the renderer, [(column, channel name)]).
+Feed = tuple[str, list[tuple[int, str]]]
+
+
+def session_items(session: PaintSession, display: str = "toon", channel: str = "color.a",
+                  feeds: list[list[Feed]] | None = None) -> list[tuple[DrawItem, Any]]:
     """The draw items of the session's scene (preview's, bind pose) with the session's normals: a list of
     (item, part or None) where part is the :class:`toonprep.paint.session.Part` the item shows. ``display``
-    "mask" shows ``channel`` as the vertex colour on a white material (shading kept)."""
+    "mask" shows ``channel`` as the vertex colour on a white material (shading kept). A list passed as ``feeds``
+    receives, per item, the streams that mask channels feed (:func:`channel_feeds`)."""
     from toonprep.gltf import mesh_instances
     from toonprep.preview.scene import draw_items
 
@@ -66,22 +73,56 @@ def session_items(session: PaintSession, display: str = "toon", channel: str = "
         prims = doc.json["meshes"][instance.mesh].get("primitives", [])
         keys += [(instance.node, instance.mesh, p) for p, prim in enumerate(prims) if prim.get("mode", 4) in (4, 5, 6)]
     parts = {(p.node, p.mesh, p.primitive): p for p in session.parts}
+    primitives = {(p.mesh_index, p.index): p for p in doc.primitives()}
     mask = session.mask(channel) if display == "mask" else None
     out = []
     for key, item in zip(keys, scene.items, strict=True):
         part = parts.get(key)
         if part is None:
             out.append((item, None))
+            if feeds is not None:
+                feeds.append([])
             continue
         normals = object_normals(session, part)
         colors = item.colors
+        if feeds is not None:
+            feeds.append(channel_feeds(primitives[key[1:]], item, tint=mask is None))
         if mask is not None:
             colors = mask_colours(mask[part.rows])
             item = replace(item, base_color_factor=(1.0, 1.0, 1.0, 1.0), base_color_texture=None)
         elif colors is None:
             colors = np.ones((part.count, 4), dtype=np.float32)  # a colour buffer to write the mask view into
+        elif colors.shape[1] == 3:  # room for a painted alpha (the hull's width mask); the GL reads 1 there too
+            colors = np.column_stack([colors, np.ones(len(colors), np.float32)])
         out.append((replace(item, normals=normals, colors=colors), part))
     return out
+
+
+def channel_feeds(prim: Any, item: DrawItem, tint: bool = True) -> list[Feed]:
+    """Which columns of ``item``'s streams (preview's draw item of ``prim``) hold which mask channels, so that a
+    painted channel can be shown before it is saved: bake-masks' offset and width (``in_mask``, the set
+    ``extras.toonprep.masks`` names), a COLOR set holding the outline normal (``in_outline``; its alpha is the
+    width), and COLOR_0 as the tint and width mask when preview uses it so (``in_color``; not with ``tint`` off,
+    the mask view's colours)."""
+    from toonprep.paint.session import channel_name
+    from toonprep.preview.scene import baked_masks, outline_source
+
+    feeds: list[Feed] = []
+    _, mask_set = baked_masks(prim)
+    extras = prim.json.get("extras")
+    record = extras.get("toonprep", {}).get("masks") if isinstance(extras, dict) else None
+    if mask_set is not None and isinstance(record, dict) and item.masks is not None:
+        columns = [(column, channel_name(mask_set, "rgba".index(record[key])))
+                   for column, key in enumerate(("offset", "width"))
+                   if isinstance(record.get(key), str) and len(record[key]) == 1 and record[key] in "rgba"]
+        feeds.append(("in_mask", columns))
+    source = outline_source(prim).attribute
+    if item.outline is not None and item.outline_encoding == "color" and source is not None:
+        feeds.append(("in_outline", [(c, channel_name(source, c)) for c in range(item.outline.shape[1])]))
+    if tint and (item.colors is not None or "COLOR_0" not in prim.attributes):  # preview's tint (a COLOR_0
+        # painted into a primitive without one tints it too; not the masks set's, not the outline's)
+        feeds.append(("in_color", [(c, channel_name("COLOR_0", c)) for c in range(4)]))
+    return feeds
 
 
 def object_normals(session: PaintSession, part: Any, rows: np.ndarray | None = None) -> np.ndarray:
@@ -128,22 +169,28 @@ class PaintWindow(ToonWindow):
 
     # ------------------------------------------------------------------------------------------------ drawing
     def draw_items(self, panel: Panel) -> list:
-        pairs = [(item, part) for item, part in session_items(self.session, self.display, self.brush.channel)
-                 if _drawable(item)]  # what the renderer's upload keeps, so the GPU items line up
-        self._parts = [part for _, part in pairs]
-        panel.sources = ["NORMAL"] * len(pairs)  # paint draws the hull from the painted normals
-        return [item for item, _ in pairs]
+        feeds: list[list[Feed]] = []
+        items = session_items(self.session, self.display, self.brush.channel, feeds)
+        kept = [i for i, (item, _) in enumerate(items) if _drawable(item)]  # what upload keeps: GPU items line up
+        self._parts = [items[i][1] for i in kept]
+        self._streams = [{name: (np.array(getattr(items[i][0], _ITEM_FIELDS[name]), dtype=np.float32), columns)
+                          for name, columns in feeds[i] if columns} for i in kept]
+        panel.sources = ["NORMAL"] * len(kept)  # paint draws the hull from the painted normals
+        return [items[i][0] for i in kept]
 
     def _upload(self, panel: Panel) -> None:
         super()._upload(panel)
-        self._gpu = list(zip(panel.scene.items, self._parts, strict=True))  # upload keeps every paintable item
+        self._gpu = list(zip(panel.scene.items, self._parts, self._streams, strict=True))  # upload keeps them all
 
-    def update_rows(self, rows: np.ndarray) -> None:
-        """Write the normals (or mask colours) of the session ``rows`` into the GPU buffers of their primitives."""
+    def update_rows(self, rows: np.ndarray, channels: set[str] | None = None) -> None:
+        """Write what the session ``rows`` now hold into the GPU buffers of their primitives: the normals, the mask
+        view's colours, and the streams mask ``channels`` feed (:func:`channel_feeds`; None: every channel), so a
+        painted mask shows in the toon view before it is saved."""
         if rows.size == 0:
             return
         writes = []
-        for gpu, part in self._gpu:
+        values: dict[str, np.ndarray | None] = {}
+        for gpu, part, streams in self._gpu:
             if part is None:
                 continue
             local = rows[(rows >= part.start) & (rows < part.start + part.count)] - part.start
@@ -156,20 +203,36 @@ class PaintWindow(ToonWindow):
                 writes.append((gpu.buffers["in_color"], data, first * 16))
             else:
                 writes.append((gpu.buffers["in_normal"], object_normals(self.session, part, span), first * 12))
+            for name, (array, columns) in streams.items():
+                fed = [(c, ch) for c, ch in columns if channels is None or ch in channels]
+                for column, channel in fed:
+                    if channel not in values:
+                        values[channel] = self._channel_values(channel)
+                    if values[channel] is not None and column < array.shape[1]:
+                        array[first:last, column] = values[channel][part.start + span]
+                if any(values.get(ch) is not None for _, ch in fed):
+                    writes.append((gpu.buffers[name], array[first:last], first * array.shape[1] * 4))
         if writes:
             self.on_gl(self._write_buffers, writes)
         self._dirty = True
+
+    def _channel_values(self, channel: str) -> np.ndarray | None:
+        """The session's values of a mask channel, or None where the channel cannot be painted (not shown live)."""
+        try:
+            return self.session.mask(channel)
+        except ToonprepError:
+            return None
 
     def _write_buffers(self, writes: list) -> None:
         with self.renderer.ctx:  # current only inside: the renderer releases its context after each call
             for buffer, data, offset in writes:
                 buffer.write(np.ascontiguousarray(data).tobytes(), offset=offset)
 
-    def frame(self, fast: bool = False, scale: float = 1.0) -> np.ndarray:
+    def frame_job(self, fast: bool = False, scale: float = 1.0) -> Callable[[], np.ndarray]:
         if self._light_from_camera:
             camera = self.camera()
             self.options.light_direction = tuple(float(v) for v in np.subtract(camera.eye, camera.target))
-        return super().frame(fast, scale)
+        return super().frame_job(fast, scale)
 
     def extra_hud_lines(self) -> list[str]:
         b, s = self.brush, self.session
@@ -238,7 +301,7 @@ class PaintWindow(ToonWindow):
     def _dab(self, xy: np.ndarray, point: np.ndarray) -> None:
         started = time.perf_counter()
         self._last = (xy, point)
-        self.update_rows(self.session.dab(point))
+        self.update_rows(self.session.dab(point), {self.brush.channel} if self.brush.kind == "mask" else set())
         self.dab_times.append(time.perf_counter() - started)
 
     def interacting(self) -> bool:

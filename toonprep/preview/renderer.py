@@ -70,6 +70,7 @@ _ATTRIBUTE_DEFAULTS = {
     "in_mask": (0.5, 1.0),
 }
 _SRGB8_ALPHA8 = 0x8C43  # GL internal format: sampling decodes sRGB to linear
+_FRAMEBUFFER_SRGB = 0x8DB9  # GL capability: writes to an sRGB target are encoded (render(direct=True))
 
 
 @dataclass(frozen=True, eq=False)
@@ -347,6 +348,7 @@ class Renderer:
         self._targets: _Targets | None = None
         self._ramp: tuple[Ramp, moderngl.Texture] | None = None
         self._style_textures: dict[str, tuple[Any, moderngl.Texture]] = {}
+        self._direct: tuple | None = None  # (size, framebuffer, colour texture, depth) of render(direct=True)
 
     def alive(self) -> bool:
         """Whether the context still works (can make a buffer)."""
@@ -538,16 +540,27 @@ class Renderer:
 
     # -- render -------------------------------------------------------------------------------------------------
 
-    def render(self, scene: GpuScene, camera: Camera, options: RenderOptions | None = None) -> np.ndarray:
-        """Draw ``scene`` seen by ``camera``: an (H, W, 4) uint8 sRGB image, top row first, alpha = coverage."""
-        with self.ctx:
-            return self._render(scene, camera, options)
+    def render(self, scene: GpuScene, camera: Camera, options: RenderOptions | None = None, *,
+               direct: bool = False) -> np.ndarray:
+        """Draw ``scene`` seen by ``camera``: an (H, W, 4) uint8 sRGB image, top row first, alpha = coverage.
 
-    def _render(self, scene: GpuScene, camera: Camera, options: RenderOptions | None) -> np.ndarray:
+        ``direct`` (interactive frames): when the frame has no MSAA and no screen-space edges, the same programs
+        draw straight into an 8-bit sRGB target that encodes on write (GL_FRAMEBUFFER_SRGB), without the float
+        target, its copy and the srgb_encode.frag pass. Flat toon shades come out the same; the GL's encoding may
+        round a value one step apart from srgb_encode.frag's, so pictures to keep use the default path.
+        """
+        with self.ctx:
+            return self._render(scene, camera, options, direct)
+
+    def _render(self, scene: GpuScene, camera: Camera, options: RenderOptions | None,
+                direct: bool = False) -> np.ndarray:
         options = options or RenderOptions()
         width, height = _check_options(options, self.ctx.max_samples)
         mgl, ctx = self._mgl, self.ctx
-        targets = self._targets_for((width, height), self.samples_for(scene, options))
+        samples = self.samples_for(scene, options)
+        if direct and samples == 0 and "screen" not in options.outlines:
+            return self._render_direct(scene, camera, options, width, height)
+        targets = self._targets_for((width, height), samples)
         view = camera.view_matrix()
         projection = camera.projection_matrix(width / height)
         view_projection = projection @ view
@@ -571,6 +584,20 @@ class Renderer:
             self._draw_edges(targets, options, camera, outline_color)
         targets.color.use()
         ctx.enable(mgl.DEPTH_TEST)
+        self._draw_outlines(scene, options, view, projection, eye, width, height)
+        ctx.copy_framebuffer(targets.resolved, targets.color_only)
+        targets.output.use()
+        ctx.disable(mgl.DEPTH_TEST)
+        targets.resolved_texture.use(0)
+        _set(self._programs["encode"], "u_linear", 0)
+        self._fullscreen["encode"].render(mgl.TRIANGLES, vertices=3)
+        pixels = np.frombuffer(targets.output.read(components=4, dtype="u1"), dtype=np.uint8)
+        return np.ascontiguousarray(pixels.reshape(height, width, 4)[::-1])
+
+    def _draw_outlines(self, scene, options, view, projection, eye, width, height) -> None:
+        """The passes after the surface and the edges, into the bound target: hulls, silhouettes, normal lines."""
+        mgl, ctx = self._mgl, self.ctx
+        outline_color = _srgb_to_linear(options.outline_color)
         if "hull" in options.outlines:
             self._draw_hulls(scene, options, view, projection, eye, height, outline_color)
         ctx.disable(mgl.CULL_FACE)
@@ -589,15 +616,38 @@ class Renderer:
                     _set(program, "u_winding", item.winding)
                     item.silhouette.render(mgl.TRIANGLES_ADJACENCY)
         if options.normals != "none":
-            self._draw_normal_lines(scene, options, view_projection)
-        ctx.copy_framebuffer(targets.resolved, targets.color_only)
-        targets.output.use()
-        ctx.disable(mgl.DEPTH_TEST)
-        targets.resolved_texture.use(0)
-        _set(self._programs["encode"], "u_linear", 0)
-        self._fullscreen["encode"].render(mgl.TRIANGLES, vertices=3)
-        pixels = np.frombuffer(targets.output.read(components=4, dtype="u1"), dtype=np.uint8)
-        return np.ascontiguousarray(pixels.reshape(height, width, 4)[::-1])
+            self._draw_normal_lines(scene, options, projection @ view)
+
+    def _render_direct(self, scene: GpuScene, camera: Camera, options: RenderOptions, width: int,
+                       height: int) -> np.ndarray:
+        """:meth:`render` with ``direct``: the passes of :meth:`_render` but the edges, into a GL-encoded sRGB8
+        target (made once per size), read back as is."""
+        mgl, ctx = self._mgl, self.ctx
+        if self._direct is None or self._direct[0] != (width, height):
+            if self._direct is not None:
+                for resource in self._direct[1:]:
+                    resource.release()
+            color = ctx.texture((width, height), 4, internal_format=_SRGB8_ALPHA8)
+            depth = ctx.depth_renderbuffer((width, height))
+            self._direct = ((width, height), ctx.framebuffer([color], depth), color, depth)
+        framebuffer = self._direct[1]
+        view = camera.view_matrix()
+        projection = camera.projection_matrix(width / height)
+        eye = tuple(float(v) for v in camera.eye)
+        ctx.enable_direct(_FRAMEBUFFER_SRGB)
+        try:
+            framebuffer.use()
+            ctx.viewport = (0, 0, width, height)
+            framebuffer.clear(*_srgb_to_linear(options.background), depth=1.0)
+            ctx.disable(mgl.BLEND)
+            ctx.enable(mgl.DEPTH_TEST)
+            ctx.depth_func = "<"
+            self._draw_surfaces(scene, options, view, projection @ view, eye)
+            self._draw_outlines(scene, options, view, projection, eye, width, height)
+            pixels = np.frombuffer(self._direct[2].read(), dtype=np.uint8)  # (framebuffer.read lags a frame here)
+        finally:
+            ctx.disable_direct(_FRAMEBUFFER_SRGB)
+        return pixels.reshape(height, width, 4)[::-1]
 
     def samples_for(self, scene: GpuScene, options: RenderOptions) -> int:
         """The MSAA sample count :meth:`render` uses: ``options.samples``, or :func:`auto_samples` when None."""
