@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from test_view_desktop import xserver  # noqa: F401  (the fixture: a private Xvfb display)
 
 from toonprep.demo import demo_document
 from toonprep.errors import ToonprepError
@@ -502,3 +503,66 @@ def test_one_file_named_twice_is_refused(argv, inputs, tmp_path, capsys):
     status, text, err = _toonprep(_argv(argv, inputs, out), capsys)
     assert status == 2 and len(err) == 1 and err[0].startswith("toonprep: error: ") and text == "", err
     assert _listing(out) == [] and _snapshot(inputs["IN"].parent) == before
+
+
+def test_the_paint_window_saves_its_output_and_record_together(xserver, tmp_path):  # noqa: F811
+    """In the window, ``s`` writes the output and the --record strokes as one set: with a folder in the way of the
+    record, neither is written (the window says why); once the way is clear, closing writes both (a failed save
+    leaves the session unsaved, so ``q`` saves), and the record replays to the output's bytes."""
+    import time
+
+    from test_paint import sphere_document
+    from test_paint_window import changed, paint_window, wait_for
+
+    model = tmp_path / "ball.glb"
+    sphere_document().save(model)
+    out, record = tmp_path / "ball.toon.glb", tmp_path / "ball.strokes.json"
+    recovery = tmp_path / "ball.toon.glb.paint-recovery.json"
+    window = paint_window(xserver, model, "--radius", "0.3", "--strength", "1", "--direction", "1,0,0",
+                          "--record", str(record))
+    try:
+        window.drag((150, 120), (180, 110))
+        wait_for(recovery.exists)
+        record.mkdir()  # a folder now stands where the record goes
+        before = window.picture()
+        window.keys("s")
+        deadline = time.monotonic() + 20
+        while not changed(window.capture(), before) > 0 and time.monotonic() < deadline:  # the message shows
+            time.sleep(0.2)
+        time.sleep(0.5)
+        assert not out.exists() and record.is_dir() and not list(record.iterdir())  # none of the set written
+        assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+        record.rmdir()
+        code, _, err = window.close("q")
+        assert code == 0, err
+    finally:
+        window.kill()
+    assert out.exists() and record.is_file() and not recovery.exists()
+    replay = tmp_path / "replay.glb"
+    assert main(["paint", str(model), "-o", str(replay), "--strokes", str(record), "-q"]) == 0
+    assert replay.read_bytes() == out.read_bytes()
+
+
+def test_a_paint_window_that_cannot_save_on_close_says_so_and_keeps_the_strokes(xserver, tmp_path):  # noqa: F811
+    """Closing saves; when that save fails the command ends with one error line and exit 2 (not a silent 0), writes
+    nothing, and the autosaved strokes stay for --recover."""
+    from test_paint import sphere_document
+    from test_paint_window import paint_window, wait_for
+
+    model = tmp_path / "ball.glb"
+    sphere_document().save(model)
+    out, record = tmp_path / "ball.toon.glb", tmp_path / "ball.strokes.json"
+    recovery = tmp_path / "ball.toon.glb.paint-recovery.json"
+    window = paint_window(xserver, model, "--radius", "0.3", "--strength", "1", "--direction", "1,0,0",
+                          "--record", str(record))
+    try:
+        window.drag((150, 120), (180, 110))
+        wait_for(recovery.exists)
+        record.mkdir()
+        code, _, err = window.close("q")
+    finally:
+        window.kill()
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("toonprep: error: "), err
+    assert "is a folder" in lines[0] and "--recover" in lines[0]
+    assert not out.exists() and record.is_dir() and recovery.exists()

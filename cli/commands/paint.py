@@ -146,6 +146,8 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
 
         return encode_png(paint_picture(session, options, state))
 
+    unsaved: list[bool] = []  # a save failed: the document holds the paint (session.dirty is False), the file not
+
     def save(with_screenshot: bool = False) -> str:
         """Write the output, with --record's strokes and (headless) the screenshot: all of them or none."""
         report = session.write()
@@ -156,7 +158,12 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         if args.record is not None:
             extra[args.record] = paint.encode_strokes(session.strokes)
             summary["record"] = str(args.record)
-        target = save_document(doc, args, ui, also=extra)
+        try:
+            target = save_document(doc, args, ui, also=extra)
+        except BaseException:
+            unsaved[:] = [True]
+            raise
+        unsaved.clear()
         summary.update(output=str(target), **report)
         for path in extra:
             ui.info(str(path))
@@ -194,9 +201,14 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     def autosave() -> None:
         paint.save_strokes(recovery, session.strokes)
 
-    def closed() -> None:
-        if session.dirty and not interrupted:
-            save()
+    close_error: list[ToonprepError] = []
+
+    def closed() -> None:  # runs in a window callback, where an exception would be lost: kept for after the window
+        if (session.dirty or unsaved) and not interrupted:
+            try:
+                save()
+            except ToonprepError as err:
+                close_error.append(err)
 
     from toonprep.paint.window import PaintWindow
 
@@ -214,6 +226,8 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     finally:
         signal.signal(signal.SIGINT, previous)
     summary["dab_ms_median"] = round(1000 * float(_median(window.dab_times)), 2) if window.dab_times else None
+    if close_error:
+        raise ToonprepError(f"{close_error[0]} (not saved; {recovery} holds the finished strokes: --recover)")
     if interrupted:
         ui.warn(f"interrupted: nothing saved; {recovery} holds the finished strokes (--recover)")
     elif summary["output"] is None:
