@@ -10,13 +10,18 @@ The site is a fixed set of files, the same for both (:func:`site_files`):
                                                buffers and images embedded, Draco/meshopt already decoded, so the
                                                page needs no decoder)
     config.json                                {"model": "model.glb", "name": the model's file name}
+    tam.png, tam.json, blue-noise.json         the style control's inputs: the TAM of ``bake-ramp --hatching``
+                                               with its defaults (atlas and listing) and the 64x64 blue-noise map
+                                               (toonprep.ramp.dither), made on the first request
 
 :func:`serve` answers only GET/HEAD for those paths, on 127.0.0.1 only; :func:`export` writes them to a new folder
-(all or nothing). Standard library only (plus toonprep's own glTF layer to read the model).
+(all or nothing). Standard library only (plus toonprep's own glTF layer to read the model, and its ramp layer for
+the style inputs).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -113,7 +118,30 @@ def site_files(glb: bytes, name: str, three: Path) -> dict[str, Callable[[], byt
         files[f"three/{part}"] = (three / part).read_bytes
     files["model.glb"] = lambda: glb
     files["config.json"] = lambda: config
+    files.update(style_files())
     return files
+
+
+def style_files() -> dict[str, Callable[[], bytes]]:
+    """The hatching and dither inputs of the page's style control (module docstring), each made once."""
+    @functools.lru_cache(maxsize=1)
+    def tam() -> tuple[bytes, bytes]:
+        import numpy as np
+
+        from toonprep.preview.styles import default_tam
+        from toonprep.ramp.hatching import tam_atlas
+        from toonprep.ramp.png import encode_png
+
+        atlas, listing = tam_atlas(default_tam())
+        grey = np.where(atlas > 0.5, 255, 0).astype(np.uint8)
+        return encode_png(np.repeat(grey[..., None], 3, axis=2)), json.dumps({"image": "tam.png", **listing}).encode()
+
+    def noise() -> bytes:
+        from toonprep.preview.styles import blue_noise_map
+
+        return json.dumps([round(float(v), 6) for v in blue_noise_map().ravel()]).encode()
+
+    return {"tam.png": lambda: tam()[0], "tam.json": lambda: tam()[1], "blue-noise.json": noise}
 
 
 class _Handler(BaseHTTPRequestHandler):

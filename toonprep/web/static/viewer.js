@@ -1,11 +1,12 @@
 // toonprep view --web: the model of config.json with applyToonShading + addOutlineHull (toonprep-three.js), an orbit
 // camera, the controls of index.html, and drag-and-drop of a second .glb to compare side by side.
 //
-// For automation (the tests, or a script): window.viewer = { ready, models, settings(), renderNow(), frames }.
+// For automation (the tests, or a script): window.viewer = { ready, models, settings(), renderNow(), frames,
+// styleInputs (the TAM and blue-noise map, once a style needed them) }.
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
-import { ToonprepLoaderPlugin, addOutlineHull, applyToonShading } from 'toonprep-three';
+import { ToonprepLoaderPlugin, addOutlineHull, applyToonShading, loadTam, thresholdTexture } from 'toonprep-three';
 
 const $ = (id) => document.getElementById(id);
 const canvas = $('view');
@@ -25,6 +26,26 @@ let lastTime = performance.now();
 
 function number(id) { return Number($(id).value); }
 
+/** The hatching and dither inputs (the server's tam.png/tam.json: bake-ramp --hatching's defaults, and
+ * blue-noise.json: toonprep.ramp.dither.blue_noise(64)), fetched the first time a style needs them. */
+let loadingStyles = null;
+function styleInputs() {
+  if (!loadingStyles) {
+    loadingStyles = Promise.all([loadTam('tam.json'), fetch('blue-noise.json').then((r) => r.json())])
+      .then(([tam, noise]) => { viewer.styleInputs = { tam, blueNoise: thresholdTexture(noise, 64, 64) }; apply(); })
+      .catch((error) => setStatus(`hatching/dither inputs did not load: ${error.message}`));
+  }
+  return viewer.styleInputs;
+}
+
+/** applyToonShading's style options for the style control (toon until the inputs it needs are loaded). */
+function styleOptions() {
+  const [style, dither = 'bayer'] = $('style').value.split(/-(.*)/s);
+  if (style === 'toon' || (style === 'dither' && dither === 'bayer')) return { style, dither };
+  const inputs = styleInputs();
+  return inputs ? { style, dither, ...inputs } : { style: 'toon' };
+}
+
 /** The controls' values: { toon: applyToonShading options, outline: per-model addOutlineHull options }. */
 function settings() {
   const az = THREE.MathUtils.degToRad(number('light-az'));
@@ -40,6 +61,7 @@ function settings() {
       rimRange: [number('rim-start'), 1.0],
       rimColor: [rim, rim, rim],
       lightDirection: [Math.cos(el) * Math.sin(az), Math.sin(el), Math.cos(el) * Math.cos(az)],
+      ...styleOptions(),
     },
     outline: {
       source: $('outline-source').value,
