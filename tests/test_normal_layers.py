@@ -537,3 +537,36 @@ def test_start_attributes_survive_a_gltf_transform_copy(tmp_path):
     run("edit-normals", painted, "-o", a, "smooth", "1", "--as", "soft")
     assert main(["edit-normals", str(copied), "-o", str(b), "smooth", "1", "--as", "soft", "-q"]) == 0
     assert normals(a).tobytes() == normals(b).tobytes() and (normals(a) != normals(painted)).any()
+
+
+def test_drop_starts_leaves_a_file_to_ship_whose_rerun_still_works(tmp_path, capsys):
+    """drop_starts: no start attribute left, NORMAL as it was; the input's own NORMAL (the bottom start) stays in
+    the file, unused (input bytes are never rewritten), a painted layer's start (toonprep's) is gone from the file;
+    a rerun on the shipped file starts from the current NORMAL with the one warning."""
+    from toonprep.steps.normal_layers import drop_starts
+
+    source = model("Duck.glb")
+    edited, painted, shipped, rerun = (tmp_path / f"{n}.glb" for n in ("edited", "painted", "shipped", "rerun"))
+    run("edit-normals", source, "-o", edited, "smooth", "3")
+
+    def strokes(session):
+        tail = tuple(session.positions[np.argmin(session.positions[:, 0])])
+        return [Stroke(Brush("toward", 0.2 * session.bound_radius, 0.9, (0.0, 0.0, 1.0)), (tail,))]
+
+    run("paint", edited, "-o", painted, "--strokes", stroke_file(tmp_path / "s.json", edited, strokes))
+    doc = load(painted)
+    assert drop_starts(doc) == 2
+    doc.save(shipped)
+    attributes, entries = starts_of(shipped)
+    assert attributes == {"LOD3spShape": {}} and list(entries["LOD3spShape"]) == ["edit-normals", "paint"]
+    assert normals(shipped).tobytes() == normals(painted).tobytes()
+    count = load(source).primitives()[0].vertex_count
+    assert painted.stat().st_size - shipped.stat().st_size >= 12 * count  # the edit's result, paint's start
+    reports = validator.validate_many([source, shipped])
+    assert validator.new_issues(reports[source], reports[shipped]) == []
+    unused = [i["pointer"] for i in reports[shipped]["issues"] if i["code"] == "UNUSED_OBJECT"]
+    assert unused == [f"/accessors/{load(source).json['meshes'][0]['primitives'][0]['attributes']['NORMAL']}"]
+    capsys.readouterr()
+    assert main(["edit-normals", str(shipped), "-o", str(rerun), "smooth", "1"]) == 0
+    assert "lost the normals they start from" in capsys.readouterr().err
+    assert starts_of(rerun)[0]["LOD3spShape"]  # the starts are back

@@ -198,6 +198,19 @@ def migrate(doc: Document) -> None:
             _store_starts(prim)
 
 
+def drop_starts(doc: Document) -> int:
+    """Remove every primitive's layer start attributes, for a file to ship (an engine that uploads every attribute
+    spends 12 bytes a vertex on each); returns how many were removed. The layer entries stay: a rerun on the file
+    then starts each layer from the current NORMAL, with a warning (see the module docstring), instead of taking
+    the layers for new ones."""
+    removed = 0
+    for prim in iter_primitives(doc, triangles_only=False):
+        for name in [name for name in prim.attributes if _START_NAME.fullmatch(name)]:
+            del prim.attributes[name]
+            removed += 1
+    return removed
+
+
 def _store_starts(prim: Primitive) -> None:
     """Rewrite the primitive's layer entries and start attributes from its stack: the layer at place k (renumbered
     0, 1, ...) gets ``{"attribute": START_ATTRIBUTE + k, "layer": k}`` and that attribute names its start accessor;
