@@ -228,8 +228,8 @@ def test_a_gltf_with_external_images_paints_into_a_glb_that_embeds_them(tmp_path
     ("color.a", 1.0, [(int(160 + 104 * np.cos(a)), int(120 + 104 * np.sin(a)))  # the width mask, 0.2..0.36 by
                       for a in np.radians(np.linspace(120, 240, 9))]),  # curvature, to 1 along the left rim
 ])
-def test_a_bake_masks_stroke_shows_in_the_toon_view_before_it_is_saved(xserver, tmp_path, channel, value,
-                                                                        points):  # noqa: F811
+def test_a_bake_masks_stroke_shows_in_the_toon_view_before_it_is_saved(xserver, tmp_path, channel,  # noqa: F811
+                                                                        value, points):
     """Painting bake-masks' masks (COLOR_0 R offset, A width under --preset guilty-gear) with the toon shading on
     changes the picture at once, and the picture is what the saved file renders."""
     plain, model = tmp_path / "ball.glb", tmp_path / "gg.glb"

@@ -338,3 +338,100 @@ def test_no_display_is_one_line_and_exit_2(tmp_path, display):
     assert done.returncode == 2 and len(lines) == 1 and lines[0].startswith("toonprep: error: view opens a window")
     assert ("cannot be reached" if display else "DISPLAY is not set") in lines[0]
 
+
+
+def test_f_cycles_the_styles_as_preview_draws_them(xserver, tmp_path):
+    model = shapes_document(tmp_path / "s.glb")
+    window = Window(xserver, ["view", str(model), "--size", f"{SIZE[0]}x{SIZE[1]}", "--hatch-scale", "64",
+                              "--dither", "blue-noise", "--ink-color", "#203060", "--screenshot-dir", str(tmp_path)],
+                    "toonprep view", tmp_path)
+    try:
+        window.keys("h")
+        toon = window.picture()
+        pictures = {}
+        for count, (style, words) in enumerate((("hatching", ["--hatch-scale 64", "--ink-color '#203060'"]),
+                                                ("dither", ["--dither blue-noise", "--paper-color '#ffffff'"])), 1):
+            window.keys("f")
+            command = window.shot(tmp_path, count)
+            for word in (f"--style {style}", *words):
+                assert word in command, (word, command)
+            pictures[style] = window.picture()
+            assert_same_picture(pictures[style], preview_of(command, tmp_path / f"{style}.png"))
+            assert changed_fraction(pictures[style], toon) > 0.02
+        assert changed_fraction(pictures["hatching"], pictures["dither"]) > 0.02
+        dither = pictures["dither"].reshape(-1, 3)
+        known = np.array([[255, 255, 255], [32, 48, 96], [18, 14, 23]])  # paper (and background), ink, outline
+        assert (dither[:, None] == known[None]).all(axis=2).any(axis=1).mean() > 0.95  # 1-bit, but MSAA edges
+        window.keys("f")  # back to the bands
+        assert "--style" not in window.shot(tmp_path, 3)
+        assert changed_fraction(window.picture(), toon) == 0.0
+        window.close("q")
+    finally:
+        window.kill()
+
+
+def test_a_drag_frame_is_the_still_frame_without_msaa_at_full_size(xserver, tmp_path):
+    """While the button is held, the frames come through Renderer.render(direct=True) and X shared memory with the
+    HUD blended over them (toonprep.xpresent). A drag out and back to where it started ends on the start camera:
+    with --samples 0 that drag frame is the still frame VTK drew before, HUD included, to rounding."""
+    model = shapes_document(tmp_path / "d.glb")
+    window = Window(xserver, ["view", str(model), "--size", "400x300", "--samples", "0", "--json"],
+                    "toonprep view", tmp_path)
+    try:
+        start = window.picture()
+        window.xdotool("mousemove", "--window", window.id, "200", "150")
+        window.xdotool("mousedown", "1")
+        for x in [*range(205, 265, 5), None, *range(255, 195, -5)]:
+            if x is None:
+                turned = window.picture()  # the button still down: a drag frame, 60 pixels (24 degrees) on
+                continue
+            window.xdotool("mousemove", "--window", window.id, str(x), "150")
+            time.sleep(0.03)
+        held = window.picture()  # still down, back at the start: the last drag frame
+        window.xdotool("mouseup", "1")
+        time.sleep(0.5)
+        still = window.picture()
+        code, out, err = window.close("q")
+        assert code == 0, err
+    finally:
+        window.kill()
+    import json
+
+    assert json.loads(out)["direct_frames"] >= 2  # the drag frames did come through shared memory
+    assert changed_fraction(turned, start) > 0.02  # the camera turned while the button was held
+    difference = np.abs(held.astype(int) - start.astype(int))
+    assert difference.max() <= 2, f"{(difference > 2).any(axis=2).mean():.2%} of the pixels differ"
+    assert changed_fraction(held, start) == 0.0 and np.array_equal(still, start)
+
+
+def test_direct_frames_are_the_default_frames_to_one_level(tmp_path, renderer):
+    """Renderer.render(direct=True) (the drag frames' sRGB target) against the float path with srgb_encode.frag,
+    for every style and outline mode it takes, on the test shapes and a real model; with MSAA or screen edges it is
+    the default path itself."""
+    from conftest import MODELS
+
+    from toonprep.gltf import load
+    from toonprep.preview.camera import orbit_camera
+    from toonprep.preview.renderer import RenderOptions
+    from toonprep.preview.scene import draw_items
+
+    docs = [load(shapes_document(tmp_path / "s.glb"))]
+    if (MODELS / "DamagedHelmet.glb").is_file():
+        docs.append(load(MODELS / "DamagedHelmet.glb"))
+    for doc in docs:
+        scene = renderer.upload(draw_items(doc).items)
+        camera = orbit_camera(scene.center, scene.radius, 40, 25, None, 4 / 3, 35)
+        try:
+            for extra in ({"outlines": ("hull", "geometry"), "specular": True, "rim": True},
+                          {"style": "hatching"}, {"style": "dither", "dither": "blue-noise"},
+                          {"outlines": (), "normals": "normal"}):
+                options = RenderOptions(size=(240, 180), samples=0, **extra)
+                default = renderer.render(scene, camera, options).astype(int)
+                direct = renderer.render(scene, camera, options, direct=True).astype(int)
+                assert np.abs(default - direct).max() <= 1, extra
+            for extra in ({"samples": 4}, {"samples": 0, "outlines": ("hull", "screen")}):
+                options = RenderOptions(size=(240, 180), **extra)
+                assert np.array_equal(renderer.render(scene, camera, options),
+                                      renderer.render(scene, camera, options, direct=True))
+        finally:
+            scene.release()

@@ -45,7 +45,7 @@ VIEW_KEYS = {
     "b": "bands + 1", "B": "bands - 1", "a": "ambient + 0.02", "A": "ambient - 0.02",
     "w": "outline width + 0.5", "W": "outline width - 0.5",
     "u": "hull outline on/off", "g": "geometry outline on/off", "x": "screen outline on/off",
-    "e": "specular on/off", "m": "rim on/off", "t": "ramp on/off",
+    "e": "specular on/off", "m": "rim on/off", "t": "ramp on/off", "f": "style: toon / hatching / dither",
     "o": "outline source: baked channel / lighting normals",
     "v": "next animation", "p": "play/pause", "Left": "time - 1/30 s", "Right": "time + 1/30 s",
     "Up": "next morph target", "Down": "previous morph target", "Prior": "morph weight + 0.1",
@@ -58,6 +58,7 @@ VIEW_KEYS = {
 DRAG_FRAME_BUDGET = 1.0 / 20.0
 _MOUSE_HELP = "drag: orbit   shift+drag: pan   right drag/wheel: zoom   ctrl+drag: light"
 _TIME_STEP = 1.0 / 30.0
+_STYLES = ("toon", "hatching", "dither")  # the order f cycles them (toonprep.preview.styles.STYLES)
 
 
 def display_problem() -> str | None:
@@ -115,15 +116,17 @@ class ViewState:
 class ToonWindow:
     """A window showing ``panels`` (one or two) toon-shaded with ``options`` (``options.size`` is the window size).
 
-    ``state`` starts the camera and the switches; ``ramp_file`` is the ``--ramp FILE`` of the command line (so the
-    preview command can name it); ``screenshot_dir`` is where F12 writes ``NAME.view-N.png``; ``watch`` reloads a
-    panel whose file changed on disk (camera kept). Call :meth:`run` to show it until it is closed.
+    ``state`` starts the camera and the switches; ``ramp_file`` and ``tam_file`` are the ``--ramp FILE`` and
+    ``--tam FILE`` of the command line (so the preview command can name them); ``screenshot_dir`` is where F12
+    writes ``NAME.view-N.png``; ``watch`` reloads a panel whose file changed on disk (camera kept). Call
+    :meth:`run` to show it until it is closed.
     """
 
     title = "toonprep view"
 
     def __init__(self, panels: Sequence[Panel], options: RenderOptions, state: ViewState | None = None, *,
-                 ramp_file: str | None = None, watch: bool = False, screenshot_dir: Path | None = None,
+                 ramp_file: str | None = None, tam_file: str | None = None, watch: bool = False,
+                 screenshot_dir: Path | None = None,
                  show_hud: bool = True, echo=print):
         require(1 <= len(panels) <= 2, "the window shows one or two models")
         self.panels = list(panels)
@@ -132,6 +135,7 @@ class ToonWindow:
         self.start_state = dataclasses.replace(self.state)
         self._ramp = options.ramp
         self._ramp_file = ramp_file
+        self._tam_file = tam_file
         self._watch = watch
         self._screenshot_dir = screenshot_dir
         self._show_hud = show_hud
@@ -145,6 +149,7 @@ class ToonWindow:
         self._last_poll = 0.0
         self._last_tick = time.perf_counter()
         self.frames = 0
+        self.direct_frames = 0  # drag frames shown through X shared memory (the others through VTK)
         self._drag_scale = 1.0  # drag frames' fraction of the window's pixels a side
         self.auto_drag_scale = True  # drop to half when full-size drag frames turn out slower than the budget
         self._drag_times: list[float] = []  # seconds from submitting each drag frame to having it (this drag)
@@ -285,6 +290,7 @@ class ToonWindow:
             words += ["--ramp", "embedded"]
         if s.animation is not None:
             words += ["--pose", f"{s.animation}:{_num(s.time)}"]
+        words += self._style_words()
         command = " ".join(shlex.quote(w) for w in words)
         if any(s.pan):
             command += "   # panned: preview frames the scene centre"
@@ -295,6 +301,26 @@ class ToonWindow:
         if s.morph:
             command += "   # morph weights changed in the window"
         return command
+
+    def _style_words(self) -> list[str]:
+        """``--style`` and the options of the style shown (those left at preview's default omitted)."""
+        o, defaults = self.options, RenderOptions()
+        if o.style == "toon":
+            return []
+        words = ["--style", o.style]
+        if o.style == "hatching":
+            if o.hatching is not None and self._tam_file:
+                words += ["--tam", self._tam_file]
+            if o.hatch_uv_scale is not None:
+                words += ["--hatch-uv", _num(o.hatch_uv_scale)]
+            elif o.hatch_tile_pixels != defaults.hatch_tile_pixels:
+                words += ["--hatch-scale", _num(o.hatch_tile_pixels)]
+        elif o.dither != defaults.dither:
+            words += ["--dither", o.dither]
+        words += ["--ink-color", _hex((*o.ink_color, 1.0))]  # (always: the library's default is not the CLI's)
+        if o.style == "dither":
+            words += ["--paper-color", _hex((*o.paper_color, 1.0))]
+        return words
 
     # ------------------------------------------------------------------------------------------------ the window
     def _open(self, size: tuple[int, int]) -> None:
@@ -429,6 +455,7 @@ class ToonWindow:
             self._presenter = False
             return False
         self.frames += 1
+        self.direct_frames += 1
         return True
 
     def _capture_overlays(self) -> None:
@@ -483,7 +510,7 @@ class ToonWindow:
     def hud_text(self) -> str:
         """The HUD: the settings, the equivalent preview command line, the keys."""
         o, s = self.options, self.state
-        switches = [f"outline {'+'.join(o.outlines) or 'none'}", f"width {o.outline_width:g}",
+        switches = [f"style {o.style}", f"outline {'+'.join(o.outlines) or 'none'}", f"width {o.outline_width:g}",
                     f"source {'lighting normals' if s.outline_source == 'normal' else 'baked'}",
                     f"bands {o.bands}", f"ambient {o.ambient:.2f}", f"spec {'on' if o.specular else 'off'}",
                     f"rim {'on' if o.rim else 'off'}",
@@ -500,7 +527,7 @@ class ToonWindow:
         if self._message:
             lines.append(self._message)
         lines.append(_MOUSE_HELP + "   " + "  ".join(f"{k} {v}" for k, v in VIEW_KEYS.items()
-                                                      if k in ("b", "w", "u", "o", "p", "h", "F12", "q")) + " ...")
+                                                      if k in ("b", "w", "u", "o", "f", "p", "h", "F12", "q")) + " ...")
         columns = max(int(self.options.size[0] / 7.5), 40)  # about 7.5 pixels a character at font size 13
         return "\n".join(textwrap.fill(line, columns, break_on_hyphens=False, subsequent_indent="  ")
                          for line in lines)
@@ -684,6 +711,8 @@ class ToonWindow:
                                if (m in o.outlines) != (m == mode))
         elif name == "e":
             o.specular = not o.specular
+        elif name == "f":
+            o.style = _STYLES[(_STYLES.index(o.style) + 1) % len(_STYLES)]
         elif name == "m":
             o.rim = not o.rim
         elif name == "t":

@@ -41,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 # ---------------------------------------------------------------------------------------------- the desktop window
 #: Options of the desktop window; each means what the same option of `toonprep preview` means.
 _DESKTOP = ("size", "camera", "fov", "light", "bands", "ambient", "spec", "rim", "outline", "outline_width",
-            "outline_source", "pose", "background", "ramp", "samples")
+            "outline_source", "pose", "background", "ramp", "samples", "style", "dither", "tam", "hatch_scale",
+            "hatch_uv", "ink_color", "paper_color")
 _WEB_ONLY = ("no_open", "port", "export", "three")
 
 
@@ -64,6 +65,18 @@ def add_desktop_arguments(parser: argparse.ArgumentParser) -> None:
     window.add_argument("--background", default="#ffffff", metavar="COLOUR", help="background (default #ffffff)")
     window.add_argument("--ramp", metavar="FILE|embedded", help="ramp PNG for every material, or 'embedded'")
     window.add_argument("--samples", default="auto", metavar="N|auto", help="MSAA samples of a still frame (auto)")
+    window.add_argument("--style", choices=("toon", "hatching", "dither"), default="toon",
+                        help="toon (bands), hatching (a tonal art map) or dither (1-bit); f cycles them")
+    window.add_argument("--dither", choices=("bayer", "blue-noise"), default="bayer",
+                        help="dither threshold map: ordered 8x8 Bayer or 64x64 blue noise (default bayer)")
+    window.add_argument("--tam", type=Path, metavar="TAM.json",
+                        help="--style hatching: the listing bake-ramp --hatching wrote (default: its default TAM)")
+    window.add_argument("--hatch-scale", type=float, default=256.0, metavar="PX",
+                        help="hatching: screen pixels one TAM tile spans (default 256)")
+    window.add_argument("--hatch-uv", type=float, metavar="TILES",
+                        help="hatching: map the TAM by the mesh's TEXCOORD, TILES per UV unit")
+    window.add_argument("--ink-color", default="#120e17", metavar="COLOUR", help="hatching/dither ink (#120e17)")
+    window.add_argument("--paper-color", default="#ffffff", metavar="COLOUR", help="dither paper (#ffffff)")
     window.add_argument("--watch", action="store_true",
                         help="reload a model when its file changes on disk (the camera stays)")
     window.add_argument("--screenshot-dir", type=Path, metavar="DIR",
@@ -109,13 +122,14 @@ def _desktop(args: argparse.Namespace, ui) -> dict[str, Any]:
                       outline_source=args.outline_source, embedded_ramps=args.ramp == "embedded",
                       animation=None if pose is None else pose.animation, time=0.0 if pose is None else pose.time)
     window = ToonWindow(panels, options, state, ramp_file=args.ramp if args.ramp != "embedded" else None,
-                        watch=args.watch, screenshot_dir=args.screenshot_dir, echo=ui.info)
+                        tam_file=None if args.tam is None else str(args.tam), watch=args.watch,
+                        screenshot_dir=args.screenshot_dir, echo=ui.info)
     for panel in panels:
         for note in panel.notes:
             ui.warn(note)
     window.run()
     return {"input": str(args.input), "other": None if args.other is None else str(args.other),
-            "frames": window.frames, "screenshots": window.screenshots}
+            "frames": window.frames, "direct_frames": window.direct_frames, "screenshots": window.screenshots}
 
 
 def run(args: argparse.Namespace, ui) -> dict[str, Any]:
