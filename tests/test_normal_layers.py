@@ -329,7 +329,8 @@ def test_entries_written_before_layers_had_places_still_stack(tmp_path):
     assert prim["attributes"]["_TOONPREP_NORMAL_START_0"] == 1  # the original NORMAL
 
 
-@pytest.mark.parametrize("entry", [{"layer": 0}, {"accessor": "x"}, {"accessor": 999}, {"accessor": True}, "edit"])
+@pytest.mark.parametrize("entry", [{"layer": 0}, {"accessor": "x"}, {"accessor": 999}, {"accessor": True}, "edit",
+                                   {"attribute": 5}, {"attribute": "_OTHER"}, {"attribute": "NORMAL"}])
 def test_a_malformed_layer_is_one_error_line(tmp_path, capsys, entry):
     positions, faces = _ball()
     doc = new_document("test")
