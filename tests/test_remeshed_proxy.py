@@ -119,6 +119,31 @@ def test_bad_options_one_line_no_output(head, tmp_path, capsys, monkeypatch, arg
     assert list(tmp_path.iterdir()) == []
 
 
+def test_proxy_covers_the_falloff_ring(models_dir, tmp_path):
+    """A mask that ends at the mouth (y = 0.3) with a falloff of 0.8: the proxy is made from the falloff ring too,
+    so the ring's vertices, which the transfer moves too, are near the proxy surface (a proxy of the selection
+    alone closed its cut under the lips, up to 0.65 away from the chin it then shaded)."""
+    from toonprep.geometry.transfer import MeshProxy
+    from toonprep.steps import selection, transfer_normals
+
+    doc = load(models_dir / "LeePerrySmith.glb")
+    prim = doc.primitives()[0]
+    prim.set_attribute("_MASK", np.clip(prim.positions[:, 1] / 0.6, 0.0, 1.0).astype(np.float32))
+    head = tmp_path / "head.glb"
+    doc.save(head)
+    options = transfer_normals.Options(proxy="remeshed", mask="_MASK", mask_threshold=0.5, falloff=0.8)
+    target = selection.prepare(load(head), transfer_normals.NAME, options, "object")[0]
+    ring = target.points[(target.weight > 0.0) & ~target.selected]
+    assert ring[:, 1].min() < 0.3 - 0.5  # the ring reaches well below the selection
+    out, saved = tmp_path / "out.glb", tmp_path / "proxy.glb"
+    assert main(["transfer-normals", str(head), "-o", str(out), "-q", "--proxy", "remeshed", "--mask", "_MASK",
+                 "--mask-threshold", "0.5", "--falloff", "0.8", "--save-proxy", str(saved)]) == 0
+    proxy = load(saved).primitives()[0]
+    mesh = MeshProxy.build(proxy.positions, proxy.triangles, proxy.normals)
+    _, _, distance = mesh.closest(ring)  # 0.65 at most from a proxy of the selection alone, 0.45 for a tenth
+    assert np.percentile(distance, 90) < 0.15 and distance.max() < 0.2, np.percentile(distance, [50, 90, 100])
+
+
 def test_proxy_is_reproducible_and_one_piece(models_dir):
     """Two runs give the same proxy (MeshLab's clustering, which the 17,684-triangle head goes through, orders its
     output differently each run), and slivers pinched off by the collapse are dropped (Loop subdivision refuses

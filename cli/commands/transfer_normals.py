@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     proxy.add_argument("--proxy", default="ellipsoid", metavar="SPEC",
                        help="sphere, ellipsoid (default), capsule, cylinder, plane, box (rounded by --radius), "
                             "mesh:PROXY.glb[#node], smoothed[:ITER] (Taubin-smoothed selection, default 50) or "
-                            "remeshed[:FACES] (closed, decimated, smoothed selection, default 500; needs pymeshlab)")
+                            "remeshed[:FACES] (selection and falloff ring closed, decimated to FACES, default 500, "
+                            "and Loop-subdivided; needs pymeshlab)")
     proxy.add_argument("--save-proxy", type=Path, metavar="FILE.glb",
                        help="also write the mesh, smoothed or remeshed proxy used (one mesh per primitive)")
     proxy.add_argument("--center", metavar="X,Y,Z", help="proxy centre (a point on the plane)")
