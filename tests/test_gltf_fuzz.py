@@ -6,7 +6,10 @@ other types, numbers, out-of-range indices; keys deleted), and random JSON trees
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import os
 import random
 
 from hypothesis import HealthCheck, given, settings
@@ -15,6 +18,7 @@ from hypothesis import strategies as st
 from toonprep.errors import ToonprepError
 from toonprep.gltf import Document, container, mesh_instances
 from toonprep.inspection import inspect_document
+from toonprep_cli.main import main
 
 
 def _exercise(doc: Document) -> None:
@@ -146,3 +150,89 @@ def test_fuzz_structural_json_edits_only_raise_toonprep_errors(seed, rng_seed, e
         _exercise(Document.load(target))
     except ToonprepError:
         pass
+
+
+# ------------------------------------------------------------------------------------------------ the commands
+#: Commands run on fuzzed files, with {IN} and {OUT}: as a user runs them. Only ``check`` may exit 1 (findings).
+COMMAND_LINES = [
+    ["inspect", "{IN}"],
+    ["check", "{IN}"],
+    ["bake-outline-normals", "{IN}", "-o", "{OUT}/a.glb"],
+    ["bake-outline-normals", "{IN}", "--preset", "liltoon", "--overwrite", "-o", "{OUT}/a.gltf"],
+    ["build-adjacency", "{IN}", "-o", "{OUT}/a.glb", "--sidecar", "{OUT}/side"],
+    ["extract-edges", "{IN}", "-o", "{OUT}/a.glb"],
+    ["edit-normals", "{IN}", "smooth", "1", "-o", "{OUT}/a.glb"],
+    ["transfer-normals", "{IN}", "--proxy", "sphere", "-o", "{OUT}/a.glb"],
+    ["bake-masks", "{IN}", "--outline-width", "curvature", "-o", "{OUT}/a.glb"],
+    ["paint", "{IN}", "--strokes", "{STROKES}", "-o", "{OUT}/a.glb"],
+    ["bake-ramp", "--bands", "2", "-o", "{OUT}/r.png", "--embed", "{IN}", "--material", "0", "--embed-output",
+     "{OUT}/e.glb"],
+]
+EMPTY_STROKES = '{"format": "toonprep-strokes", "version": 1, "space": "world", "strokes": []}'
+COMMAND_EXAMPLES = int(os.environ.get("TOONPREP_FUZZ_COMMAND_EXAMPLES", "150"))
+
+
+def _mutate(gltf: dict, rng: random.Random, edits: int) -> dict:
+    """``edits`` random edits of the JSON, mostly deep ones (a count, an offset, an index: what a buggy exporter
+    gets wrong), so that more of them get past the reader's checks into the steps."""
+    gltf = json.loads(json.dumps(gltf))
+    for _ in range(edits):
+        paths = list(_paths(gltf))[1:]
+        deep = [p for p in paths if len(p) >= 3]
+        path = rng.choice(deep if deep and rng.random() < 0.8 else paths)
+        parent = gltf
+        for key in path[:-1]:
+            parent = parent[key]
+        if isinstance(parent, dict) and rng.random() < 0.15:
+            del parent[path[-1]]
+        else:
+            parent[path[-1]] = rng.choice(REPLACEMENTS)
+    return gltf
+
+
+@settings(max_examples=COMMAND_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, len(PARTS) - 1), rng_seed=st.integers(0, 2**32 - 1), edits=st.integers(1, 3),
+       command=st.integers(0, len(COMMAND_LINES) - 1), flip=st.one_of(st.none(), st.floats(0, 1)))
+def test_fuzzed_files_through_every_command_fail_in_one_line(seed, rng_seed, edits, command, flip,
+                                                             tmp_path_factory):
+    """A mutated real file (JSON edits, and optionally one byte of the binary chunk flipped) through a command: it
+    succeeds, or fails with exit 2, exactly one ``toonprep: error:`` line, no traceback and no output file; never
+    an internal error."""
+    rng = random.Random(rng_seed)
+    gltf, binary = PARTS[seed]
+    gltf = _mutate(gltf, rng, edits)
+    binary = bytearray(binary)
+    if flip is not None and binary:
+        binary[min(int(flip * len(binary)), len(binary) - 1)] ^= 0xFF
+    folder = tmp_path_factory.mktemp("fuzzcli")
+    source = folder / "f.glb"
+    source.write_bytes(container.build_glb(gltf, bytes(binary)))
+    (folder / "strokes.json").write_text(EMPTY_STROKES)
+    out = folder / "out"
+    argv = [part.format(IN=source, OUT=out, STROKES=folder / "strokes.json") for part in COMMAND_LINES[command]]
+    err, text = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(text):
+        status = main(argv)
+    lines = [line for line in err.getvalue().splitlines() if not line.startswith(("toonprep: warning: ",
+                                                                                    "toonprep: compiling"))]
+    assert "internal error" not in err.getvalue() and "Traceback" not in err.getvalue(), (argv[0], err.getvalue())
+    if status == 2:
+        assert len(lines) == 1 and lines[0].startswith("toonprep: error: "), (argv[0], err.getvalue())
+        assert not out.exists() or not [p for p in out.rglob("*") if p.is_file()], argv[0]
+    else:
+        assert status == 0 or (status == 1 and argv[0] == "check"), (argv[0], status, err.getvalue())
+
+
+def test_a_name_that_is_not_a_string_found_by_the_fuzzer(tmp_path):
+    """Found by the test above: extract-edges named its meshes and nodes ``name + "_toonprep_edges"`` and stopped
+    with an internal error on a file whose node name was a number. Names are now taken as text."""
+    import meshes
+
+    gltf, binary = container.parse_glb(meshes.cube_document().to_glb())
+    gltf["nodes"][0]["name"] = 1
+    gltf["meshes"][0]["name"] = ["odd"]
+    source = tmp_path / "named.glb"
+    source.write_bytes(container.build_glb(gltf, binary))
+    assert main(["extract-edges", str(source), "-o", str(tmp_path / "out.glb"), "-q"]) == 0
+    names = [item.get("name") for key in ("nodes", "meshes") for item in Document.load(tmp_path / "out.glb").json[key]]
+    assert "1_toonprep_edges" in names and "['odd']_toonprep_edges" in names

@@ -197,7 +197,7 @@ def _add_edges_mesh(doc: Document, mesh_index: int, primitives: list[dict[str, A
         for p in with_targets:
             del p["targets"]
     mesh: dict[str, Any] = {
-        "name": (source.get("name") or f"mesh{mesh_index}") + SUFFIX,
+        "name": f"{source.get('name') or f'mesh{mesh_index}'}{SUFFIX}",  # a name that is not a string: as text
         "primitives": primitives,
         "extras": {OWNED: {"edges": {"source_mesh": mesh_index}}},
     }
@@ -214,7 +214,7 @@ def _add_edges_node(doc: Document, node_index: int, edges_mesh: int) -> int:
     nodes = doc.json["nodes"]
     source = nodes[node_index]
     node: dict[str, Any] = {
-        "name": (source.get("name") or f"node{node_index}") + SUFFIX,
+        "name": f"{source.get('name') or f'node{node_index}'}{SUFFIX}",  # a name that is not a string: as text
         "mesh": edges_mesh,
         "extras": {OWNED: {"edges": {"source_node": node_index}}},
     }
