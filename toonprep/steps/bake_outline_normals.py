@@ -892,9 +892,7 @@ def _report_row(job: _Job, outline: np.ndarray, groups: int, deltas: int, normal
     generated NORMAL), the tangent frame (None in object space; "TANGENT": the file's; "TEXCOORD_k": generated
     MikkTSpace-style; "NORMAL": generated from the normal alone), notes."""
     prim, plan = job.prim, job.plan
-    angle = _angle_degrees(job.normals, outline)
-    changed = int((angle > _CHANGED_DEGREES).sum())
-    largest = float(angle.max()) if angle.size else 0.0
+    changed, largest = _changed_and_largest(job.normals, outline)
     return {
         "mesh": prim.mesh_index,
         "primitive": prim.index,
@@ -909,6 +907,18 @@ def _report_row(job: _Job, outline: np.ndarray, groups: int, deltas: int, normal
         "tangent_frame": job.tangent_frame,
         "notes": job.notes,
     }
+
+
+def _changed_and_largest(a: np.ndarray, unit: np.ndarray, block: int = 65536) -> tuple[int, float]:
+    """How many rows of ``a`` point more than ``_CHANGED_DEGREES`` away from the unit rows ``unit``, and the largest
+    angle (0 without rows). Taken ``block`` rows at a time, so that the temporaries stay in the cache: each row's
+    angle is computed on its own, so the figures are those of one pass over all rows."""
+    changed, largest = 0, []
+    for start in range(0, a.shape[0], block):
+        angle = _angle_degrees(a[start : start + block], unit[start : start + block])
+        changed += int(np.count_nonzero(angle > _CHANGED_DEGREES))
+        largest.append(angle.max())
+    return changed, float(np.max(largest)) if largest else 0.0
 
 
 def _angle_degrees(a: np.ndarray, unit: np.ndarray) -> np.ndarray:
