@@ -8,9 +8,15 @@ and the text overlays (HUD, panel labels); VTK's own interactor style is replace
 its letter keys swallowed), so every key does only what :data:`VIEW_KEYS` says.
 
 Panels: one model fills the window; with two, the window is split in two panels of half its width, drawn with one
-camera framing both (as ``preview --compare``), so orbiting turns both. While a mouse button is held the frame is
-drawn without MSAA (llvmpipe's MSAA costs per triangle), and at half the pixels a side when a still frame takes
-longer than :data:`DRAG_FRAME_BUDGET`, with the HUD left as it was; on release the full frame follows.
+camera framing both (as ``preview --compare``), so orbiting turns both.
+
+Drag frames (a mouse button held): drawn without MSAA (llvmpipe's MSAA costs per triangle) by
+``Renderer.render(direct=True)`` (an sRGB8 target the GL encodes: within one level of the still path), pipelined
+(the renderer's thread draws the next frame while this one shows the last, :meth:`ToonWindow._render_drag`) and put
+into the X window through shared memory with the HUD as VTK last drew it blended over them
+(:mod:`toonprep.xpresent`; through VTK where that cannot be done). When a drag's frames took over 1.5 times
+:data:`DRAG_FRAME_BUDGET`, later drags render half the pixels a side. On release the still frame follows, through
+VTK, as ``toonprep preview`` renders it.
 
 Mouse: left drag orbits, shift + left (or middle) drag pans, right drag or the wheel zooms, ctrl + left drag turns
 the light direction. :class:`toonprep.paint.window.PaintWindow` adds the brush on top (paint = view + brush).

@@ -13,7 +13,6 @@ import ctypes
 import ctypes.util
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -77,14 +76,16 @@ def _libraries() -> tuple[Any, Any, Any] | None:
     return xlib, xext, libc
 
 
-@dataclass(frozen=True)
 class Overlay:
     """A picture to blend over the frame: ``rgba`` (h, w, 4) uint8, straight alpha, top row first, its top left
     corner at window pixel (x, y) from the top left (clipped to the window)."""
 
-    x: int
-    y: int
-    rgba: np.ndarray
+    def __init__(self, x: int, y: int, rgba: np.ndarray):
+        self.x, self.y = int(x), int(y)
+        self.rgba = np.asarray(rgba)
+        alpha = self.rgba[..., 3:].astype(np.float32) / 255.0
+        self._source = self.rgba[..., 2::-1].astype(np.float32) * alpha  # premultiplied, in the window's B, G, R
+        self._keep = 1.0 - alpha
 
     def blend(self, bgrx: np.ndarray) -> None:
         """``bgrx`` (H, W, 4) uint8 in the window's byte order, blended in place (source over, rounded)."""
@@ -93,10 +94,13 @@ class Overlay:
         x1, y1 = min(self.x + self.rgba.shape[1], width), min(self.y + self.rgba.shape[0], height)
         if x0 >= x1 or y0 >= y1:
             return
-        source = self.rgba[y0 - self.y : y1 - self.y, x0 - self.x : x1 - self.x].astype(np.float32)
-        alpha = source[..., 3:] / 255.0
-        target = bgrx[y0:y1, x0:x1, 2::-1]  # B, G, R read as R, G, B
-        target[...] = np.rint(source[..., :3] * alpha + target * (1.0 - alpha))
+        inside = np.s_[y0 - self.y : y1 - self.y, x0 - self.x : x1 - self.x]
+        target = bgrx[y0:y1, x0:x1, :3]
+        mixed = target.astype(np.float32)
+        mixed *= self._keep[inside]
+        mixed += self._source[inside]
+        np.rint(mixed, out=mixed)
+        target[...] = mixed
 
 
 class XPresenter:
@@ -167,11 +171,8 @@ class XPresenter:
         if self._size != (width, height) and not self._allocate(width, height):
             return False
         rgba = np.ascontiguousarray(image).view(np.uint32).reshape(height, width)  # 0xAABBGGRR little-endian
-        out = self.pixels
-        np.bitwise_and(rgba, 0x0000FF00, out=out)
-        out |= (rgba >> 16) & 0xFF
-        out |= (rgba & 0xFF) << 16
-        bgrx = out.view(np.uint8).reshape(height, width, 4)
+        np.right_shift(rgba.byteswap(), 8, out=self.pixels)  # 0xRRGGBBAA -> 0x00RRGGBB
+        bgrx = self.pixels.view(np.uint8).reshape(height, width, 4)
         for overlay in overlays:
             overlay.blend(bgrx)
         self._xext.XShmPutImage(self._display, self._window, self._gc, self._image, 0, 0, 0, 0, width, height, 0)

@@ -643,6 +643,7 @@ class Renderer:
             ctx.enable(mgl.DEPTH_TEST)
             ctx.depth_func = "<"
             self._draw_surfaces(scene, options, view, projection @ view, eye)
+            _gl_flush()  # llvmpipe's threads rasterise the surfaces while this one sets up the outlines
             self._draw_outlines(scene, options, view, projection, eye, width, height)
             pixels = np.frombuffer(self._direct[2].read(), dtype=np.uint8)  # (framebuffer.read lags a frame here)
         finally:
@@ -834,6 +835,28 @@ class Renderer:
         resources = [*framebuffers.values(), *textures.values(), color, normal, depth, output]
         self._targets = _Targets(size, samples, resources=resources, **framebuffers, **textures)
         return self._targets
+
+
+_flush: list = []
+
+
+def _gl_flush() -> None:
+    """glFlush on the current context (moderngl has none): submit the commands so far without waiting for them.
+    Looked up once through eglGetProcAddress; a no-op where that cannot be done."""
+    if not _flush:
+        import ctypes
+        import ctypes.util
+
+        function = None
+        name = ctypes.util.find_library("EGL")
+        if name is not None:
+            lookup = ctypes.CDLL(name).eglGetProcAddress
+            lookup.restype, lookup.argtypes = ctypes.c_void_p, [ctypes.c_char_p]
+            address = lookup(b"glFlush")
+            function = ctypes.CFUNCTYPE(None)(address) if address else None
+        _flush.append(function)
+    if _flush[0] is not None:
+        _flush[0]()
 
 
 def _check_options(options: RenderOptions, max_samples: int) -> tuple[int, int]:
