@@ -571,3 +571,19 @@ def test_drop_starts_leaves_a_file_to_ship_whose_rerun_still_works(tmp_path, cap
     assert main(["edit-normals", str(shipped), "-o", str(rerun), "smooth", "1"]) == 0
     assert "lost the normals they start from" in capsys.readouterr().err
     assert starts_of(rerun)[0]["LOD3spShape"]  # the starts are back
+
+
+def test_a_rerun_under_a_layer_that_changes_nothing_stores_its_result_once(tmp_path):
+    """Duck: edit "a", then "b" with factor 0 (a layer that changes nothing), then "a" again: b's new start and the
+    new NORMAL are the same normals, so they name one accessor."""
+    source = model("Duck.glb")
+    a, b, again = (tmp_path / f"{n}.glb" for n in ("a", "b", "again"))
+    run("edit-normals", source, "-o", a, "smooth", "3", "--as", "a")
+    run("edit-normals", a, "-o", b, "align", "0,1,0", "--factor", "0", "--as", "b")
+    run("edit-normals", b, "-o", again, "smooth", "1", "--as", "a")
+    doc = load(again)
+    attributes = doc.json["meshes"][0]["primitives"][0]["attributes"]
+    assert attributes["NORMAL"] == attributes[f"{START}1"] != attributes[f"{START}0"]
+    assert len(doc.json["accessors"]) == len(load(b).json["accessors"])
+    assert (normals(again) != normals(b)).any()
+    check_valid((source, again))

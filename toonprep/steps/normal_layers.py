@@ -176,7 +176,8 @@ def _write_layer(prim: Primitive, key: str, result: np.ndarray | None) -> None:
         if accessor == _UNWRITTEN:
             accessor = prim.doc.add_accessor(current, target=TARGET_ARRAY_BUFFER)
         entries[upper.key] = {"accessor": accessor, "layer": upper.place}
-        current, accessor = reapply(old_start, old_result, current), _UNWRITTEN
+        carried = reapply(old_start, old_result, current)
+        current, accessor = carried, accessor if carried.tobytes() == current.tobytes() else _UNWRITTEN
     if accessor == _UNWRITTEN:
         prim.set_attribute("NORMAL", current)
     elif accessor is None and not _stands_on_normal(prim):
