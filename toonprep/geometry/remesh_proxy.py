@@ -9,8 +9,8 @@
    placement): what is left of the face is its big forms (skull, cheeks, nose, brow, lips, chin) as a low-poly
    sculpt. Inputs of more than 32·FACES triangles are first vertex-clustered to about 16·FACES (5x faster than
    collapsing every edge by quadrics; the clusters are far below the final triangle size);
-4. after every step that can leave them, non-manifold edges and vertices are repaired, pieces of fewer than a
-   tenth of the largest piece's triangles are dropped (a collapse can pinch off a two-triangle sliver, on which
+4. after every step that can leave them, non-manifold edges and vertices are repaired, pieces of fewer than 2%
+   of the largest piece's triangles are dropped (a collapse can pinch off a two-triangle sliver, on which
    MeshLab's Loop subdivision refuses to run, or crashes); before the repairs the mesh is put in a canonical order
    (MeshLab's clustering orders its triangles differently from run to run, and the repairs and the collapse
    depend on the order: without this, two runs on the same head gave different proxies);
@@ -22,8 +22,9 @@ Chosen by measurement on LeePerrySmith.glb (docs/commands/transfer-normals.md, t
 Loop subdivision of the decimated mesh alone keeps the nose, brow and lips as clean shadow shapes; 30 Taubin steps
 on the 500-triangle mesh (the earlier default) melt the nose into the cheek and dig the eye sockets into pits that
 show as spots (form error on the nose 25 instead of 12, see the docs); 300 faces lose the nose, 1000 keep more
-wrinkles. Also measured and dropped: isotropic remeshing to the same triangle count (the nose goes), an
-outward-only mean-curvature flow to fill the eye sockets (fills the sides of the nose too), plain or HC Laplacian
+of the small forms. Also measured and dropped: isotropic remeshing to the same triangle count (the nose goes), an
+outward-only mean-curvature flow to fill the eye sockets (fills the sides of the nose too), smoothing only the
+sharp valleys (eye slits and mouth line, but also the sides of the nose), plain or HC Laplacian
 smoothing (shrinks the proxy: a capped sphere lost 13% of its radius), screened Poisson reconstruction (18 s for
 the head, border edges left).
 
@@ -45,7 +46,7 @@ DEFAULT_FACES = 500
 SMOOTHING_STEPS = 0
 SUBDIVISIONS = 2
 CLUSTER_ABOVE = 32  # inputs of more than CLUSTER_ABOVE·FACES triangles are vertex-clustered before the decimation
-SLIVER = 0.1  # pieces with fewer triangles than this fraction of the largest piece's are dropped
+SLIVER = 0.02  # pieces with fewer triangles than this fraction of the largest piece's are dropped
 
 
 def _pymeshlab():
