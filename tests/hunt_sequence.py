@@ -10,6 +10,11 @@ An *action* is a plain dict (JSON-ready, so a failing sequence prints and pastes
   stroke names its points by ``at`` (fractions in [0, 1) of the session's rows, so the same action paints the same
   vertices on every replay) and its radius by ``radius`` (multiples of the session's default radius);
 * ``{"step": "remove-bake"}``: :func:`toonprep.steps.bake_outline_normals.remove`;
+* ``{"step": "bake-masks", "options": {...}}`` (through the API like every step) and ``{"step": "remove-masks"}``:
+  :func:`toonprep.steps.bake_masks.remove`. bake-masks may write only the components of its COLOR set that its
+  options name (:func:`masks_plan`, resolved here independently of the step), keeps every other component and
+  channel bit for bit, and gives the set back as it was when it moves to another set or is removed (unless paint
+  or an outline bake wrote the set since); its width in alpha is a width toonprep knows (an outline bake keeps it);
 * ``{"step": "save", "name": "a.gltf", "reload": bool}``: save into the session's output folder (with
   ``in_folder``, the folder holding a copy of the input, so a name may be the input's own), then optionally load
   that file back and go on from it.
@@ -76,6 +81,8 @@ EXPECTED_REFUSALS = [
     r"nothing to paint",
     r"can only follow one in the file",  # a mask brush on COLOR_1 of a primitive without COLOR_0
     r"mask '?joint:\w+'?: no node named",  # a joint mask on a model without that joint
+    r"glTF numbers colour sets from 0 without gaps",  # bake-masks into COLOR_1 of a primitive without COLOR_0
+    r"is neither float nor normalized",  # bake-masks into an integer COLOR set that is not normalized
 ]
 #: Known refusals that are bugs (issue 10), so the hunt tells them apart from new ones.
 KNOWN_BAD_REFUSALS = {
@@ -132,6 +139,11 @@ def apply_action(doc: Document, action: dict[str, Any], outputs: Path) -> Docume
         from toonprep.steps import bake_outline_normals
 
         bake_outline_normals.remove(doc)
+        return doc
+    if name == "remove-masks":
+        from toonprep.steps import bake_masks
+
+        bake_masks.remove(doc)
         return doc
     if name == "save":
         path = outputs / action["name"]
@@ -230,6 +242,21 @@ def bake_channel(options: dict[str, Any]) -> tuple[str, str]:
     return kind, {"color": "COLOR", "uv": "TEXCOORD"}[kind] + f"_{int(number or 0)}"
 
 
+def masks_plan(options: dict[str, Any]) -> tuple[str, set[int]]:
+    """(COLOR_N, component numbers) bake-masks writes for ``options``: the offset and/or width components of the
+    ``color[:N].c`` channels (the ``guilty-gear`` preset and the default: ``color:0.r``, ``color:0.a``)."""
+    components, channel = set(), "COLOR_0"
+    for mask, option, default in (("shadow_offset", "offset_channel", "color:0.r"),
+                                  ("outline_width", "width_channel", "color:0.a")):
+        if options.get(mask) is None:
+            continue
+        match = re.fullmatch(r"color(?::(\d+))?\.([rgba])", options.get(option) or default)
+        assert match, options
+        channel = f"COLOR_{int(match.group(1) or 0)}"
+        components.add("rgba".index(match.group(2)))
+    return channel, components
+
+
 # ------------------------------------------------------------------------------------------------ the session
 class Session:
     """One input and the actions applied to it, with every invariant checked after each (module docstring)."""
@@ -267,6 +294,11 @@ class Session:
         self.replaced: dict[str, Path] = {}  # channel the bake now in the file replaced -> snapshot before that
         self.due_back: list[tuple[str, Path]] = []  # replaced channels this step must have put back
         self.bake_written: set[str] = set()  # channels the bakes in the file wrote (seen appearing, or targeted)
+        self.masks: tuple[str, set[int]] | None = None  # (COLOR_N, components) of the bake-masks now in the file
+        self.masks_before: Path | None = None  # the snapshot before the first bake-masks on that set
+        self.masks_touched = False  # paint or an outline bake wrote the masks' set since bake-masks did
+        self.masks_width = False  # the masks' width is the set's alpha (it joined self.widths)
+        self.masks_created: set[str] = set()  # COLOR sets bake-masks added: gone once it and the outline bake are
         if in_folder:  # the input's files are needed by the input until a save replaces it
             self.outputs[self.source.resolve()] = {f: _sha(f) for f in {self.source.resolve(),
                                                                         *self.input.external_files()}}
@@ -325,6 +357,8 @@ class Session:
                 self.problems.append(f"{where}: mesh {m} primitive {p}: {channel} alpha (a width painted or baked "
                                      f"before) changed by up to {error:.4g} (the encoding allows {quantum:.4g})")
         self.kept_alpha = []
+        if action["step"] in ("remove-masks", "remove-bake") and self.masks is None and self.bake is None:
+            self._check_masks_gone(where, new)
         if action["step"] == "save":
             self._check_save(where, action, after)
         self.previous = after
@@ -350,13 +384,20 @@ class Session:
         """Update what may differ from the input after ``action``; return what ``action`` alone may change."""
         name = action["step"]
         step = oracle.Allowance()
-        if name in ("bake-outline-normals", "remove-bake", "paint"):  # they write the channels masks read
+        if name in ("bake-outline-normals", "remove-bake", "paint", "bake-masks", "remove-masks"):  # they write
+            # the channels masks read
             self.stale |= {key for key, options in self.normal_runs.items()
                            if options.get("mask") and not options["mask"].startswith("joint:")}
+        if self.masks is not None and (name in ("bake-outline-normals", "remove-bake") or name == "paint" and any(
+                _mask_channel(s.get("channel", "color.a"))[0] == self.masks[0] for s in action["strokes"]
+                if s.get("brush") == "mask")):
+            self.masks_touched = True  # the masks' set is no longer bake-masks' alone: it keeps what they wrote
         if name == "bake-outline-normals":
             step = self._bake_allowance(action["options"], before)
         elif name == "remove-bake":
             step = self._bake_allowance(None, before)
+        elif name in ("bake-masks", "remove-masks"):
+            step = self._masks_allowance(action.get("options"), before)
         elif name in NORMAL_STEPS:
             step.allow("NORMAL")
             mesh = action["options"].get("mesh")
@@ -385,12 +426,47 @@ class Session:
         return step
 
     def _input_allowance(self) -> oracle.Allowance:
-        """What may differ from the input now: the edits so far, and the input channel the bakes since the last
-        redirect replaced with ``overwrite`` (redirecting or removing the bake must bring the input's data back)."""
+        """What may differ from the input now: the edits so far, the input channel the bakes since the last
+        redirect replaced with ``overwrite`` (redirecting or removing the bake must bring the input's data back),
+        and the components the bake-masks now in the file wrote (moving or removing it brings the rest back)."""
         allowance = copy.deepcopy(self.allowance)
         for channel in self.overwritten:
             allowance.allow(channel)
+        if self.masks is not None:
+            allowance.allow(self.masks[0], set(self.masks[1]))
         return allowance
+
+    def _masks_allowance(self, options: dict[str, Any] | None, before: Path) -> oracle.Allowance:
+        """What bake-masks (``options``; None: ``remove``) may change: the components its options name, in every
+        primitive; moving to another set or removing takes back what the previous bake wrote there (the whole set
+        where it created it), which must then be as before that bake, unless paint or an outline bake wrote the
+        set since; under an outline bake that took the set, the outline bake's kept set becomes the one before the
+        masks (what removing the outline bake must give back)."""
+        step = oracle.Allowance()
+        channel, components = masks_plan(options) if options is not None else ("", set())
+        if channel:
+            step.allow(channel, set(components))
+            if not any(channel in prim.get("attributes", {}) for mesh in oracle.read_asset(before).json.get(
+                    "meshes", []) for prim in mesh.get("primitives", [])):
+                self.masks_created.add(channel)
+        previous = self.masks
+        if previous is not None and previous[0] != channel:
+            step.allow(previous[0])  # bake-masks' own set: it goes back to what it was
+            if not self.masks_touched and self.masks_before is not None:
+                self.due_back.append((previous[0], self.masks_before))
+            if previous[0] in self.replaced and self.masks_before is not None:
+                self.replaced[previous[0]] = self.masks_before  # the outline bake keeps the set before the masks
+            if self.masks_width and not self.masks_touched:
+                self.widths.discard(previous[0])  # the alpha goes back to what it was
+        if previous is None or previous[0] != channel:
+            self.masks_before, self.masks_touched, self.masks_width = (before if channel else None), False, False
+        if channel and 3 in components and options.get("outline_width") is not None and (
+                options.get("width_channel") or "color:0.a").endswith(".a"):
+            self.masks_width = self.masks_width or channel not in self.widths
+            self.widths.add(channel)
+        self.masks = (channel, set(components) | (previous[1] if previous and previous[0] == channel else set())) \
+            if channel else None
+        return step
 
     def _bake_allowance(self, options: dict[str, Any] | None, before: Path) -> oracle.Allowance:
         """What a bake (``options``; None: ``remove``) may change. It writes its channel (an alpha holding a width
@@ -493,6 +569,21 @@ class Session:
                     state = "is gone" if back is None else f"differs: {oracle.describe(was, back)}"
                     self.problems.append(f"{where}: mesh {m} primitive {p}: {channel}, which the bake had replaced, "
                                          f"did not come back as it was ({state})")
+
+    def _check_masks_gone(self, where: str, now: oracle.Asset) -> None:
+        """Once bake-masks and the outline bake are both removed, a COLOR set bake-masks added is gone (unless
+        paint painted it, or a higher set keeps it as a neutral set): removing them in either order must not bring
+        back a set neither holds any more."""
+        for channel in sorted(self.masks_created):
+            if channel in self.allowance.attributes:
+                continue
+            higher = f"COLOR_{int(channel.split('_')[1]) + 1}"
+            for m, mesh in enumerate(now.json.get("meshes", [])):
+                for p, prim in enumerate(mesh.get("primitives", [])):
+                    if channel in prim.get("attributes", {}) and higher not in prim["attributes"]:
+                        self.problems.append(f"{where}: mesh {m} primitive {p}: {channel}, which bake-masks "
+                                             f"added, is still there with both bakes removed")
+        self.masks_created = set()
 
     def _check_save(self, where: str, action: dict[str, Any], snapshot: Path) -> None:
         path = self.outputs_dir / action["name"]

@@ -223,3 +223,32 @@ def test_masks_agree_across_seams():
     for values in masks.values():
         spread = np.bincount(first.ravel(), values) / np.bincount(first.ravel())
         assert np.allclose(values, spread[first.ravel()])
+
+
+def test_moving_off_a_set_the_bake_made_keeps_the_sets_contiguous(tmp_path, capsys):
+    """Found by the data-loss hunt: masks moved from a COLOR_0 they created to COLOR_1 removed COLOR_0 and left
+    COLOR_1 alone (MESH_PRIMITIVE_INDEXED_SEMANTIC_CONTINUITY). Now refused, naming the set to use. And undoing a
+    bake on a set it created removed the set even where paint had painted another component since (that paint
+    was lost): the set now stays with the paint, the bake's components back to white."""
+    source, baked, moved = tmp_path / "in.glb", tmp_path / "baked.glb", tmp_path / "moved.glb"
+    bowl_document().save(source)
+    assert main(["bake-masks", str(source), "-o", str(baked), "--shadow-offset", "ao", "--rays", "8", "-q"]) == 0
+    capsys.readouterr()
+    assert main(["bake-masks", str(baked), "-o", str(moved), "--outline-width", "curvature", "--rays", "8",
+                 "--width-channel", "color:1.a"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no COLOR_0 once the bake moves off it" in err[0] and not moved.exists(), err
+    # a set that holds more than the bake (paint since) stays when the bake moves, so the move is fine then
+    session = PaintSession(load(baked))
+    for point in ((0.0, 0.0, -1.0), (0.0, 0.0, 1.5)):  # the ball and the box
+        session.apply(Stroke(Brush("mask", 0.5, 1.0, channel="color.g", value=0.3), (point,)))
+    session.write()
+    session.doc.save(tmp_path / "painted.glb")
+    assert main(["bake-masks", str(tmp_path / "painted.glb"), "-o", str(moved), "--outline-width", "curvature",
+                 "--rays", "8", "--width-channel", "color:1.a", "--overwrite", "-q"]) == 0
+    for prim, painted in zip(load(moved).primitives(), load(tmp_path / "painted.glb").primitives(), strict=True):
+        assert "COLOR_0" in prim.attributes and "COLOR_1" in prim.attributes
+        assert np.array_equal(color(prim)[:, 1], color(painted)[:, 1])  # the paint in G stays
+        assert np.all(color(prim)[:, 0] == 1.0)  # the offset the bake wrote there is gone (white again)
+    reports = validator.validate_many([source, moved])
+    assert validator.new_issues(reports[source], reports[moved]) == []

@@ -5,8 +5,9 @@ is absent) and runs a random sequence of actions on it: bake-outline-normals wit
 encoding, width, scope and overwrite; build-adjacency; extract-edges; transfer-normals with a random proxy (analytic
 shapes, a smoothed copy, a corpus mesh); edit-normals (unnamed, and named once the step has instances); bakes and
 edits also through the command line (``--overwrite``, ``--as NAME``), which must agree with the API; a replayed
-paint stroke (normal brushes and mask brushes on COLOR and custom channels); embed-ramp; the steps of
-examples/pipeline.toml; bake_outline_normals.remove; save as .glb or .gltf, optionally reloading the file. Every
+paint stroke (normal brushes and mask brushes on COLOR and custom channels); bake-masks with a random shadow offset
+and/or outline width, preset or channels, strength and overwrite (few rays), and bake_masks.remove; embed-ramp; the
+steps of examples/pipeline.toml; bake_outline_normals.remove; save as .glb or .gltf, optionally reloading the file. Every
 action runs through :class:`hunt_sequence.Session`, which checks after each one, with the independent reader of
 :mod:`hunt_oracle`, that nothing toonprep was not asked to write changed (vs the input and vs the state before),
 that refusals change nothing, that re-running a normal step is stable and that saves are self-contained; at the end
@@ -24,6 +25,7 @@ the entry is removed (``TOONPREP_HUNT_STRICT=1`` tolerates nothing).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
 import re
@@ -184,6 +186,30 @@ def strokes(draw: st.DrawFn) -> list:
     return out
 
 
+@st.composite
+def masks_options(draw: st.DrawFn) -> dict:
+    """bake-masks: an AO offset and/or a width (curvature, thickness, ao), where the guilty-gear preset, the
+    default or explicit channels put them (COLOR_0 r/a, COLOR_0 g/b, COLOR_1 r/a), few rays (speed)."""
+    which = draw(st.sampled_from(["offset", "width", "both"]))
+    options: dict = {"rays": 8}
+    if which != "width":
+        options["shadow_offset"] = "ao"
+    if which != "offset":
+        options["outline_width"] = draw(st.sampled_from(["curvature", "thickness", "ao"]))
+    place = draw(st.sampled_from(["preset", "default", "gb", "set1"]))
+    if place == "preset":
+        options["preset"] = "guilty-gear"
+    elif place == "gb":
+        options.update(offset_channel="color:0.g", width_channel="color:0.b")
+    elif place == "set1":
+        options.update(offset_channel="color:1.r", width_channel="color:1.a")
+    if draw(st.booleans()):
+        options["offset_strength"] = 0.5
+    if draw(st.integers(0, 3)) == 0:
+        options["overwrite"] = True
+    return options
+
+
 class DataLossHunt(RuleBasedStateMachine):
     """Random edit sessions on one real model; every check lives in :class:`hunt_sequence.Session`."""
 
@@ -216,6 +242,15 @@ class DataLossHunt(RuleBasedStateMachine):
     def remove_bake(self) -> None:
         """Undo the bakes (bake_outline_normals.remove): replaced channels must come back."""
         self._run({"step": "remove-bake"})
+
+    @rule(options=masks_options())
+    def bake_masks(self, options: dict) -> None:
+        self._run({"step": "bake-masks", "options": options})
+
+    @rule()
+    def remove_masks(self) -> None:
+        """Undo bake-masks (bake_masks.remove): the sets it wrote come back, the outline bake keeps its own."""
+        self._run({"step": "remove-masks"})
 
     @rule(border=st.sampled_from(["opposite", "repeat"]), tolerance=st.sampled_from([0.0, 1e-4]))
     def build_adjacency(self, border: str, tolerance: float) -> None:
@@ -269,6 +304,8 @@ class DataLossHunt(RuleBasedStateMachine):
         STATS["examples"] += 1
         STATS["actions"] += len(self.session.actions)
         STATS["refused"] += sum(o != "ok" for o in self.session.outcomes)
+        for action, outcome in zip(self.session.actions, self.session.outcomes, strict=True):
+            STATS["steps"][action["step"]][outcome == "ok"] += 1
         STATS["models"].add(self.session.source.name)
         try:
             self.session.finish()
@@ -277,7 +314,8 @@ class DataLossHunt(RuleBasedStateMachine):
             self.session.cleanup()
 
 
-STATS: dict = {"examples": 0, "actions": 0, "refused": 0, "models": set()}
+STATS: dict = {"examples": 0, "actions": 0, "refused": 0, "models": set(),
+               "steps": collections.defaultdict(lambda: [0, 0])}  # step -> [refused, ok]
 
 
 def _known(problem: str) -> bool:
@@ -309,6 +347,8 @@ def teardown_module() -> None:
 
     print(f"\ndata-loss hunt: {STATS['examples']} examples, {STATS['actions']} actions "
           f"({STATS['refused']} refused), {len(STATS['models'])} models", file=sys.stderr)
+    print("  " + ", ".join(f"{name} {ok} ok/{refused} refused" for name, (refused, ok) in sorted(STATS["steps"].items())),
+          file=sys.stderr)
     if not CORPUS and MODEL_PATHS:
         shutil.rmtree(MODEL_PATHS[0].parent, ignore_errors=True)
 
@@ -407,3 +447,47 @@ def test_every_model_survives_a_full_session(model, tmp_path):
     reaches only some models per run)."""
     session = run_actions(model, tmp_path / "session", full_session(model.name), in_folder=True)
     assert not session.problems, "\n".join([*map(str, session.outcomes), *session.problems])
+
+
+# ------------------------------------------------------------------------------------------- masks meet the outline
+def masks_session() -> list[dict]:
+    """bake-masks and bake-outline-normals on one COLOR set, in both orders, with paint, removes and re-bakes in
+    between: every check of the hunt (the random hunt meets these only now and then)."""
+    both = {"shadow_offset": "ao", "outline_width": "curvature", "preset": "guilty-gear", "rays": 8}
+    width = {"outline_width": "thickness", "rays": 8}
+    liltoon = {"preset": "liltoon"}
+    return [
+        {"step": "bake-masks", "options": both},
+        {"step": "bake-masks", "options": both},  # twice: byte for byte
+        {"step": "bake-outline-normals", "options": liltoon},  # keeps the width, supersedes the offset
+        {"step": "bake-masks", "options": both},  # refused: the offset would go into the outline normal
+        {"step": "bake-masks", "options": width},  # the width alone shares the alpha
+        {"step": "remove-masks"},  # under the outline bake: it now keeps the set as it was before the masks
+        {"step": "remove-bake"},  # so the set the masks added is gone
+        {"step": "bake-masks", "options": both},
+        {"step": "bake-outline-normals", "options": liltoon},
+        {"step": "paint", "strokes": [{"brush": "mask", "at": [0.5], "radius": 4.0, "strength": 1.0,
+                                       "channel": "color.a", "value": 0.25}]},
+        {"step": "bake-outline-normals", "options": liltoon},
+        {"step": "remove-masks"},
+        {"step": "remove-bake"},
+        {"step": "bake-outline-normals", "options": liltoon},
+        {"step": "bake-masks", "options": {**width, "offset_channel": "color:1.r", "width_channel": "color:1.a"}},
+        {"step": "bake-masks", "options": width},  # moves back to COLOR_0: COLOR_1 goes as it came
+        {"step": "save", "name": "a.gltf", "reload": True},
+        {"step": "remove-bake"},
+        {"step": "bake-masks", "options": {**both, "overwrite": True}},
+        {"step": "remove-masks"},
+        {"step": "save", "name": "b.glb", "reload": True},
+    ]
+
+
+@pytest.mark.parametrize("name", ["LeePerrySmith.glb", "BoxVertexColors.glb", "Fox.glb"])
+def test_masks_and_outline_bakes_share_a_set_without_loss(models_dir, name, tmp_path):
+    session = run_actions(models_dir / name, tmp_path / "session", masks_session(), in_folder=True)
+    assert not session.problems, "\n".join([*map(str, session.outcomes), *session.problems])
+    if name != "BoxVertexColors.glb":  # (its real colours refuse the masks without --overwrite)
+        assert [o == "ok" for o in session.outcomes[:7]] == [True] * 3 + [False] + [True] * 3, session.outcomes
+        assert "outline normal" in session.outcomes[3]
+    else:
+        assert session.outcomes[-3] == "ok"  # the masks over real colours with --overwrite, then removed

@@ -305,9 +305,14 @@ def _occupied(prim: Primitive, channel: str, component: int, mask_name: str) -> 
 def _check(prim: Primitive, plan: Plan, options: Options) -> None:
     channel = plan.channel
     if channel not in prim.attributes:
-        require(plan.set_index == 0 or f"COLOR_{plan.set_index - 1}" in prim.attributes,
-                f"{prim.label} has no COLOR_{plan.set_index - 1}: glTF numbers colour sets from 0 without gaps, so "
-                f"use COLOR_{_next_set(prim)} (--preset or --offset-channel/--width-channel color:N.c)")
+        below, record = f"COLOR_{plan.set_index - 1}", masks_record(prim)
+        leaves = record is not None and record["channel"] == below and _goes_with_the_bake(prim, record)
+        require(plan.set_index == 0 or (below in prim.attributes and not leaves),
+                f"{prim.label} has no COLOR_{plan.set_index - 1}" + (" once the bake moves off it (it made it)"
+                                                                     if leaves else "")
+                + f": glTF numbers colour sets from 0 without gaps, so use COLOR_"
+                f"{plan.set_index - 1 if leaves else _next_set(prim)} (--preset or --offset-channel/--width-channel "
+                f"color:N.c)")
     else:
         accessor = prim.doc.json["accessors"][prim.attributes[channel]]
         require(accessor.get("componentType") == FLOAT or bool(accessor.get("normalized")),
@@ -322,6 +327,15 @@ def _check(prim: Primitive, plan: Plan, options: Options) -> None:
                                 f"remove), or choose another channel")
 
 
+def _goes_with_the_bake(prim: Primitive, record: dict[str, Any]) -> bool:
+    """Whether undoing the bake ``record`` describes removes its set (:func:`_unbake`): the bake made it, no
+    outline bake took it since, and no vertex was painted there since."""
+    channel, n = record["channel"], prim.vertex_count
+    if channel not in prim.attributes or channel in outline_channels(prim) or _original(prim, channel) is not None:
+        return False
+    return bool(np.array_equal(_rgba(prim.attribute(channel), n), _rgba(prim.doc.read_accessor(record["accessor"]), n)))
+
+
 def _next_set(prim: Primitive) -> int:
     k = 0
     while f"COLOR_{k}" in prim.attributes:
@@ -332,9 +346,9 @@ def _next_set(prim: Primitive) -> int:
 def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.ndarray]) -> dict[str, Any]:
     """Write the masks into the primitive (see the module docstring); returns its report row."""
     record = masks_record(prim)
-    if record is not None and record["channel"] != plan.channel:
-        _unbake(prim)  # the bake moves to another set: the old one goes back as it was
-        record = None
+    if record is not None and (record["channel"] != plan.channel or plan.channel not in prim.attributes):
+        _unbake(prim)  # the bake moves to another set (the old one goes back as it was), or its set is gone
+        record = None  # (an outline bake that held it was removed): a fresh bake, nothing painted to keep
     created = "extras" not in prim.json or (record or {}).get("extras_created") is True
     channel, n = plan.channel, prim.vertex_count
     had = channel in prim.attributes
@@ -443,11 +457,12 @@ def _unbake(prim: Primitive) -> int:
             painted |= changed
             values[:, c] = np.where(changed, current[:, c], before[:, c])
         kept = int(painted.sum())
+        foreign = not np.array_equal(current[:, _others(record)], baked[:, _others(record)])  # painted there since
         if shared:  # the width goes back to the alpha before the masks; the outline bake keeps the set before them
             if not np.array_equal(values, current):
                 _write(prim, channel, values, _encoding(prim, channel, Options()))
             masks_original_to_outline(prim, channel, original["accessor"] if original else None)
-        elif kept:
+        elif kept or foreign:  # the set keeps what was painted since, in the bake's components or the others
             _write(prim, channel, values, _encoding(prim, channel, Options()))
         elif original is not None:
             insert_key(prim.attributes, original["position"], channel, original["accessor"])
@@ -457,6 +472,11 @@ def _unbake(prim: Primitive) -> int:
                 neutral_set(prim, channel)  # sets stay contiguous
     release_entries(prim, [RECORD, _ORIGINAL + channel], record.get("extras_created") is True)
     return kept
+
+
+def _others(record: dict[str, Any]) -> list[int]:
+    """The components of the set the bake did not write."""
+    return [c for c in range(4) if "rgba"[c] not in record["components"]]
 
 
 def _set_number(channel: str) -> int:
