@@ -60,21 +60,14 @@ def _pymeshlab():
 def weld_part(positions: np.ndarray, triangles: np.ndarray, groups: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
     """``(points (k,3), triangles (t,3))``: the triangles on welded, compacted vertices (``groups[i]`` = weld id
-    of vertex i; exact position weld when None); triangles with a repeated corner and duplicates are dropped."""
+    of vertex i; exact position weld when None); triangles with a repeated corner and duplicates are dropped
+    (:func:`distinct_triangles` order)."""
     positions = np.asarray(positions, dtype=np.float64)
     triangles = np.asarray(triangles, dtype=np.int64)
     if groups is None:
         _, groups = np.unique(positions, axis=0, return_inverse=True)
     groups = np.asarray(groups, dtype=np.int64).reshape(-1)
-    welded = groups[triangles]
-    keep = (welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2]) & (welded[:, 0] != welded[:, 2])
-    welded = welded[keep]
-    # duplicates regardless of the starting corner (same cyclic order): rotate so the smallest id comes first
-    first = np.argmin(welded, axis=1)
-    rolled = np.take_along_axis(welded, (first[:, None] + np.arange(3)) % 3, axis=1)
-    _, unique_rows = np.unique(rolled, axis=0, return_index=True)
-    welded = welded[np.sort(unique_rows)]
-    used, compact = np.unique(welded, return_inverse=True)
+    used, compact = np.unique(distinct_triangles(groups[triangles]), return_inverse=True)
     points = np.zeros((int(groups.max(initial=-1)) + 1, 3))
     points[groups] = positions
     return points[used], compact.reshape(-1, 3)
@@ -139,13 +132,17 @@ def canonical_order(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarr
     """The same mesh with its vertices in lexicographic order of position (equal positions merged) and its
     triangles, each turned to start at its smallest vertex id (orientation kept), sorted and without repeats; only
     the positions matter for the result, not the order they came in."""
-    points = np.asarray(points, dtype=np.float64)
-    unique, inverse = np.unique(points, axis=0, return_inverse=True)
-    tris = inverse.reshape(-1)[np.asarray(triangles, dtype=np.int64)]
+    unique, inverse = np.unique(np.asarray(points, dtype=np.float64), axis=0, return_inverse=True)
+    return unique, distinct_triangles(inverse.reshape(-1)[np.asarray(triangles, dtype=np.int64)])
+
+
+def distinct_triangles(triangles: np.ndarray) -> np.ndarray:
+    """``triangles`` (t, 3) without those that repeat a corner, each turned to start at its smallest id (the
+    orientation is kept), sorted, and without repeats (the same corners in the same cyclic order)."""
+    tris = np.asarray(triangles, dtype=np.int64)
     tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
     first = np.argmin(tris, axis=1)
-    tris = np.take_along_axis(tris, (first[:, None] + np.arange(3)) % 3, axis=1)
-    return unique, np.unique(tris, axis=0)
+    return np.unique(np.take_along_axis(tris, (first[:, None] + np.arange(3)) % 3, axis=1), axis=0)
 
 
 def piece_sizes(triangles: np.ndarray) -> np.ndarray:
