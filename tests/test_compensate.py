@@ -85,7 +85,7 @@ def measured(renderer, tmp_path, shape, offset_solid, compensate):
         hull = masks(renderer, [item], camera, hull=True)
         solid = masks(renderer, [oracle], camera, hull=False)
         got, want = thicknesses(surface, hull), thicknesses(surface, solid)
-        assert min(want) >= 8, want  # enough pixels to measure 10%
+        assert min(want) >= 30, want  # enough pixels to measure 5% (one pixel: 2.6% of 39)
         ratios[name] = [g / w for g, w in zip(got, want, strict=True)]
     return ratios
 
