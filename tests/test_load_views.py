@@ -5,10 +5,14 @@ the bytes stay right; these check that they are views, and that what works on by
 from __future__ import annotations
 
 import copy
+import resource
+import signal
 
 import meshes
 import numpy as np
+import pytest
 
+from toonprep.errors import ToonprepError
 from toonprep.gltf import container, load
 from toonprep.gltf.build import add_mesh, new_document
 
@@ -69,3 +73,28 @@ def test_a_loaded_document_deep_copies_and_saves_everywhere(tmp_path):
     after = bin_file.stat()
     assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
     assert load(gltf).to_glb() == doc.to_glb()
+
+
+def test_a_glb_is_written_from_its_parts_without_joining_them(tmp_path):
+    """Saving hands the writer the buffer and owned views' own bytes (no joined copy of the file in memory); the file
+    is to_glb()'s bytes, also when the write fails and nothing is left (RLIMIT_FSIZE)."""
+    source = _foreign_cube(tmp_path)
+    doc = load(source)
+    prim = doc.primitives()[0]
+    prim.set_attribute("TEXCOORD_3", np.ones((prim.vertex_count, 2), np.float32))
+    target = tmp_path / "out.glb"
+    parts = doc.output_files(target)[target]
+    assert isinstance(parts, list) and any(part is doc.buffers[0] for part in parts)
+    assert {id(v) for v in doc._owned.values()} <= {id(part) for part in parts}
+    doc.save(target)
+    assert target.read_bytes() == doc.to_glb() == b"".join(parts)
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    previous = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (len(doc.to_glb()) - 1, hard))
+    try:
+        with pytest.raises(ToonprepError, match="File too large"):
+            doc.save(tmp_path / "limited.glb")
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        signal.signal(signal.SIGXFSZ, previous)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cube.glb", "out.glb"]

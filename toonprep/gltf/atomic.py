@@ -54,7 +54,8 @@ def merge_outputs(*groups: Mapping[Path, bytes] | None) -> dict[Path, bytes]:
 
 
 def write_files_atomic(files: Mapping[Path, bytes]) -> None:
-    """Write every ``{path: bytes}`` of ``files`` or none of them (see the module docstring); renamed in order."""
+    """Write every ``{path: bytes}`` of ``files`` or none of them (see the module docstring); renamed in order.
+    A file's bytes may also be a list of parts, written one after another (a large .glb is not joined first)."""
     targets = [Path(p) for p in merge_outputs(files)]
     for target in targets:
         if target.is_dir():
@@ -119,7 +120,10 @@ def _write_temp(target: Path, data: bytes) -> str:
     handle, temp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
+            if isinstance(data, list):
+                stream.writelines(data)
+            else:
+                stream.write(data)
         os.chmod(temp, usual_mode(0o666))  # mkstemp makes 0600 files; outputs get the usual permissions
     except BaseException:
         with contextlib.suppress(OSError):

@@ -90,6 +90,12 @@ def build_glb(document: dict[str, Any], binary: bytes | list[bytes] | None) -> b
 
     ``binary`` may be a list of byte strings, the BIN chunk's parts in order: the file is then assembled with a
     single copy of the data, without joining the parts first."""
+    return b"".join(glb_parts(document, binary))
+
+
+def glb_parts(document: dict[str, Any], binary: bytes | list[bytes] | None) -> list[bytes]:
+    """The bytes of :func:`build_glb`'s file as a list of parts in order (the BIN chunk's parts themselves, not
+    copies), for a writer that writes them one after another instead of joining them."""
     text = dump_json(document)
     text += b" " * (-len(text) % 4)
     parts = [struct.pack("<II", len(text), CHUNK_JSON), text]
@@ -98,7 +104,7 @@ def build_glb(document: dict[str, Any], binary: bytes | list[bytes] | None) -> b
         size = sum(len(chunk) for chunk in chunks)
         parts += [struct.pack("<II", size + -size % 4, CHUNK_BIN), *chunks, b"\0" * (-size % 4)]
     length = 12 + sum(len(part) for part in parts)
-    return b"".join([struct.pack("<4sII", GLB_MAGIC, 2, length), *parts])
+    return [struct.pack("<4sII", GLB_MAGIC, 2, length), *parts]
 
 
 def decode_data_uri(uri: str) -> tuple[bytes, str | None]:

@@ -540,7 +540,10 @@ class Document:
         """Every file that saving to ``path`` writes, ``{file: bytes}``, ``path`` itself last.
 
         - ``.glb``: one self-contained file: every buffer in the BIN chunk, every image with a file URI (and, for a
-          document that was not read from a GLB, a data URI) embedded as a buffer view.
+          document that was not read from a GLB, a data URI) embedded as a buffer view. Its bytes are given as the
+          list of their parts in order (:func:`~toonprep.gltf.container.glb_parts`), which
+          :func:`~toonprep.gltf.atomic.write_files_atomic` writes one after another: the file is never built in
+          memory (:meth:`to_glb` joins them).
         - ``.gltf``: external files are this output's own, named after it: ``<stem>.bin`` (``<stem>_<b>.bin`` for
           buffer b > 0), ``<stem>.toonprep.bin`` for toonprep's data, ``<stem>_img<i>.<ext>`` for images; data URIs
           stay embedded. Saving over the document's own source (in place) keeps the URIs of its external files and
@@ -559,7 +562,7 @@ class Document:
 
             return compressed_files(self, path, compress)
         if suffix == ".glb":
-            return {path: self.to_glb()}
+            return {path: self._glb_parts()}
         self.collect_garbage()
         gltf, buffers, owned_buffer = self._layout(binary_container=False)
         files = self._external_files(gltf, buffers, owned_buffer, path)
@@ -570,14 +573,18 @@ class Document:
 
     def to_glb(self) -> bytes:
         """The document as GLB bytes (what :meth:`save` writes for a .glb path)."""
+        return b"".join(self._glb_parts())
+
+    def _glb_parts(self) -> list[bytes]:
+        """The GLB file as the list of its parts (the buffers' and owned views' bytes themselves, not copies)."""
         self.collect_garbage()
         gltf, buffers, _ = self._layout(binary_container=True, joined=False)
-        return container.build_glb(gltf, buffers[0] if gltf.get("buffers") else None)
+        return container.glb_parts(gltf, buffers[0] if gltf.get("buffers") else None)
 
     def _layout(self, binary_container: bool, joined: bool = True) -> tuple[dict[str, Any], list[Any], int | None]:
         """The JSON to write and each of its buffers' bytes, owned views placed; returns (json, buffers, the
         index of the buffer holding the owned views or None). ``joined=False`` leaves that buffer as the list of
-        its parts, for :func:`~toonprep.gltf.container.build_glb` to copy once.
+        its parts, for :func:`~toonprep.gltf.container.glb_parts`.
 
         GLB: buffers merged into buffer 0 (the BIN chunk) when any has a URI, then images with a URI embedded, then
         the owned views appended. .gltf: owned views go in a buffer of their own, so original buffers keep their
