@@ -73,7 +73,7 @@ def layers(prim: Primitive) -> list[Layer]:
     """The primitive's normal layers, bottom first (a start attribute another tool dropped is taken over first:
     see the module docstring)."""
     entries = _entries(prim)
-    if any(_dropped(prim, entry) for entry in entries.values()):
+    if any(_dropped(prim, key, entry) for key, entry in entries.items()):
         _adopt_dropped_starts(prim.doc)
     recorded = [s.get("name") for s in prim.doc.recorded_steps() if isinstance(s, dict)]
     found = []
@@ -229,9 +229,10 @@ def _store_starts(prim: Primitive) -> None:
         entries[layer.key] = {"attribute": name, "layer": place}
 
 
-def _dropped(prim: Primitive, entry: Any) -> bool:
-    """Whether a layer entry names a start attribute the primitive does not have."""
-    return (isinstance(entry, dict) and "accessor" not in entry and isinstance(entry.get("attribute"), str)
+def _dropped(prim: Primitive, key: str, entry: Any) -> bool:
+    """Whether ``key`` is a layer whose entry names a start attribute the primitive does not have."""
+    return (key.partition(":")[0] in LAYER_STEPS and isinstance(entry, dict) and "accessor" not in entry
+            and isinstance(entry.get("attribute"), str)
             and _START_NAME.fullmatch(entry["attribute"]) is not None and entry["attribute"] not in prim.attributes)
 
 
@@ -241,7 +242,7 @@ def _adopt_dropped_starts(doc: Document) -> None:
     lost, where = 0, []
     for prim in iter_primitives(doc, triangles_only=False):
         entries = _entries(prim)
-        missing = [key for key, entry in entries.items() if _dropped(prim, entry)]
+        missing = [key for key, entry in entries.items() if _dropped(prim, key, entry)]
         for key in missing:
             if "NORMAL" in prim.attributes:
                 prim.attributes[entries[key]["attribute"]] = prim.attributes["NORMAL"]
