@@ -74,3 +74,61 @@ def test_three_module_draws_the_masks_like_the_previewer(renderer, tmp_path):
     assert masks_effect > 0.01, masks_effect  # the masks change the picture visibly
     assert same < 0.01, (same, without, masks_effect)
     assert without > 3 * same, (same, without, masks_effect)
+
+
+def outline_pixels(image: np.ndarray) -> int:
+    """Pixels of the outline colour (#120e17)."""
+    return int(np.all(np.abs(image.astype(int) - (0x12, 0x0E, 0x17)) <= 3, axis=-1).sum())
+
+
+def test_three_module_reads_a_set_both_bakes_share_like_the_previewer(renderer, tmp_path):
+    """bake-masks (guilty-gear: R offset, A width) then bake-outline-normals --preset liltoon on the head: COLOR_0
+    is the outline normal (rgb) and the one width (a). The module's hull reads the width once and its material
+    takes no offset from the normal's red, as the previewer does; the previewer's picture of the masks alone
+    (offset shading, width from the mask) differs several times more."""
+    from toonprep.steps import bake_outline_normals
+
+    browser.require()
+    source = MODELS / "LeePerrySmith.glb"
+    if not source.is_file():
+        pytest.skip(f"real model corpus not found at {MODELS}")
+    doc = load(source)
+    apply(doc, Options(shadow_offset="ao", outline_width="curvature", width_range=(0.0, 1.0)))
+    masked = tmp_path / "masked.glb"
+    doc.save(masked)
+    bake_outline_normals.apply(doc, bake_outline_normals.Options(preset="liltoon"))
+    shared = tmp_path / "files" / "model.glb"
+    shared.parent.mkdir()
+    doc.save(shared)
+
+    pictures = {}
+    for label, path in (("shared", shared), ("masked", masked)):
+        scene = renderer.upload(draw_items(load(path)).items)
+        try:
+            camera = orbit_camera(scene.center, scene.radius, 30.0, 20.0, None, SIZE[0] / SIZE[1], 35.0)
+            options = RenderOptions(size=SIZE, samples=0, bands=3, ambient=0.12, outline_width=4.0,
+                                    outline_width_space="screen", outlines=("hull",))
+            pictures[label] = renderer.render(scene, camera, options)[..., :3]
+        finally:
+            scene.release()
+    view = {"eye": list(camera.eye), "target": list(camera.target), "fov": camera.fov_y,
+            "near": camera.near, "far": camera.far}
+    mounts = {"/three/": browser.THREE_DIR, "/toonprep/": ROOT / "shaders" / "engines" / "three",
+              "/m/": shared.parent}
+    options = {"look": "toon", "toon": {"bands": 3, "ambient": 0.12}, "width": 4, "units": "pixels", "view": view}
+    actions = [{"wait": "window.ready === true"},
+               {"eval": f"T.load('/m/model.glb', {json.dumps(options)})", "name": "loaded"},
+               {"eval": f"(T.frame({json.dumps(view)}), T.render())"},
+               {"screenshot": "three.png", "selector": "#view"}]
+    with browser.serve(ROOT / "tests" / "three_pages", mounts=mounts) as base:
+        result = browser.run(f"{base}index.html?w={SIZE[0]}&h={SIZE[1]}", actions, out_dir=tmp_path / "shots",
+                             viewport=SIZE)
+    assert result.console_errors == []
+    assert [s["channel"] for s in result.results["loaded"]["sources"]] == ["COLOR_0"]
+    three = browser.load_png(result.screenshots["three.png"])
+    same = differing(three, pictures["shared"])
+    other = differing(three, pictures["masked"])
+    ring = {k: outline_pixels(v) for k, v in (("three", three), *pictures.items())}
+    assert abs(ring["three"] / ring["shared"] - 1) < 0.03, ring  # the width once, not squared
+    assert same < 0.01, (same, other)
+    assert other > 3 * same and other > 0.01, (same, other)
