@@ -12,6 +12,7 @@ import json
 import os
 import random
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -167,6 +168,10 @@ COMMAND_LINES = [
     ["paint", "{IN}", "--strokes", "{STROKES}", "-o", "{OUT}/a.glb"],
     ["bake-ramp", "--bands", "2", "-o", "{OUT}/r.png", "--embed", "{IN}", "--material", "0", "--embed-output",
      "{OUT}/e.glb"],
+    # the renderer's readers (without OpenGL these stop in one line too)
+    ["preview", "{IN}", "-o", "{OUT}/p.png", "--size", "48x32", "--turntable", "2", "--gif", "{OUT}/t.gif"],
+    ["paint", "{IN}", "--screenshot", "{OUT}/s.png", "--size", "48x32"],
+    ["view", "{IN}", "--web", "--export", "{OUT}/web"],
 ]
 EMPTY_STROKES = '{"format": "toonprep-strokes", "version": 1, "space": "world", "strokes": []}'
 COMMAND_EXAMPLES = int(os.environ.get("TOONPREP_FUZZ_COMMAND_EXAMPLES", "150"))
@@ -236,3 +241,23 @@ def test_a_name_that_is_not_a_string_found_by_the_fuzzer(tmp_path):
     assert main(["extract-edges", str(source), "-o", str(tmp_path / "out.glb"), "-q"]) == 0
     names = [item.get("name") for key in ("nodes", "meshes") for item in Document.load(tmp_path / "out.glb").json[key]]
     assert "1_toonprep_edges" in names and "['odd']_toonprep_edges" in names
+
+
+@pytest.mark.parametrize("factor", ["x", 1, [1, "x", 0, 1], [1, 1, 1]])
+def test_a_malformed_material_is_one_line_in_the_renderer(factor, tmp_path, capsys, renderer):
+    """Found by the fuzzer: preview and paint --screenshot stopped with an internal error (TypeError, ValueError) on a
+    baseColorFactor that is not 4 numbers."""
+    import meshes
+
+    gltf, binary = container.parse_glb(meshes.cube_document().to_glb())
+    gltf.setdefault("materials", [{}])[0].setdefault("pbrMetallicRoughness", {})["baseColorFactor"] = factor
+    for prim in gltf["meshes"][0]["primitives"]:
+        prim["material"] = 0
+    source = tmp_path / "odd.glb"
+    source.write_bytes(container.build_glb(gltf, binary))
+    for argv in (["preview", str(source), "-o", str(tmp_path / "p.png"), "--size", "32x32"],
+                 ["paint", str(source), "--screenshot", str(tmp_path / "s.png"), "--size", "32x32"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "its material is malformed" in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.glb"]

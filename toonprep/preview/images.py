@@ -55,7 +55,9 @@ def _open(data: bytes) -> tuple[np.ndarray, dict]:
     try:
         with Image.open(io.BytesIO(data)) as image:
             return np.asarray(image.convert("RGBA")).copy(), dict(image.info)
-    except (UnidentifiedImageError, OSError, ValueError) as err:
+    except UnidentifiedImageError:  # its message names the in-memory stream, not the file: say what it means
+        raise ToonprepError("not a readable image (no image format Pillow knows)") from None
+    except (OSError, ValueError) as err:
         raise ToonprepError(f"not a readable image: {err}") from err
 
 

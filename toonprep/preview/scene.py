@@ -203,13 +203,20 @@ def _primitive_item(doc, prim, outline, weights, embedded_ramps, images, notes) 
         outline_values = vertex_normals(positions, prim.triangles)
         described = "vertex normals (no NORMAL)"
     material = prim.material or {}
-    pbr = material.get("pbrMetallicRoughness", {})
-    factor = tuple(float(v) for v in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0)))
+    pbr = material.get("pbrMetallicRoughness", {}) if isinstance(material, dict) else None
+    texture_info = pbr.get("baseColorTexture") if isinstance(pbr, dict) else None
+    try:  # what a shader reads from the material: malformed values are one clear error, not a crash
+        factor = tuple(float(v) for v in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0)))
+        tex_coord = int(texture_info.get("texCoord", 0)) if isinstance(texture_info, dict) else 0
+        if len(factor) != 4:
+            raise ValueError
+    except (AttributeError, TypeError, ValueError):
+        raise ToonprepError(f"{prim.label}: its material is malformed (pbrMetallicRoughness must be an object, "
+                            "baseColorFactor 4 numbers, baseColorTexture.texCoord a set number)") from None
     texture = uvs = None
-    texture_info = pbr.get("baseColorTexture")
     if isinstance(texture_info, dict):
         texture = _texture_image(doc, texture_info.get("index"), images, notes)
-        uvs = prim.attribute(f"TEXCOORD_{int(texture_info.get('texCoord', 0))}")
+        uvs = prim.attribute(f"TEXCOORD_{tex_coord}")
         if uvs is None:
             texture = None
     if uvs is None:
