@@ -643,8 +643,9 @@ class Renderer:
             ctx.enable(mgl.DEPTH_TEST)
             ctx.depth_func = "<"
             self._draw_surfaces(scene, options, view, projection @ view, eye)
-            _gl_flush()  # llvmpipe's threads rasterise the surfaces while this one sets up the outlines
+            _gl_call("glFlush")  # llvmpipe's threads rasterise the surfaces while this one sets up the outlines
             self._draw_outlines(scene, options, view, projection, eye, width, height)
+            _gl_call("glFinish")  # the wait for the rasterisers without the GIL: other threads run meanwhile
             pixels = np.frombuffer(self._direct[2].read(), dtype=np.uint8)  # (framebuffer.read lags a frame here)
         finally:
             ctx.disable_direct(_FRAMEBUFFER_SRGB)
@@ -837,26 +838,28 @@ class Renderer:
         return self._targets
 
 
-_flush: list = []
+_gl_functions: dict[str, Any] = {}
 
 
-def _gl_flush() -> None:
-    """glFlush on the current context (moderngl has none): submit the commands so far without waiting for them.
-    Looked up once through eglGetProcAddress; a no-op where that cannot be done."""
-    if not _flush:
+def _gl_call(name: str) -> None:
+    """Call the argument-less GL function ``name`` (glFlush, glFinish: moderngl has no flush) on the current context
+    through ctypes, which lets go of the GIL meanwhile (moderngl's calls hold it, so a wait for llvmpipe's threads
+    inside them stops every other Python thread). Looked up once through eglGetProcAddress; a no-op where that
+    cannot be done."""
+    if name not in _gl_functions:
         import ctypes
         import ctypes.util
 
         function = None
-        name = ctypes.util.find_library("EGL")
-        if name is not None:
-            lookup = ctypes.CDLL(name).eglGetProcAddress
+        library = ctypes.util.find_library("EGL")
+        if library is not None:
+            lookup = ctypes.CDLL(library).eglGetProcAddress
             lookup.restype, lookup.argtypes = ctypes.c_void_p, [ctypes.c_char_p]
-            address = lookup(b"glFlush")
+            address = lookup(name.encode())
             function = ctypes.CFUNCTYPE(None)(address) if address else None
-        _flush.append(function)
-    if _flush[0] is not None:
-        _flush[0]()
+        _gl_functions[name] = function
+    if _gl_functions[name] is not None:
+        _gl_functions[name]()
 
 
 def _check_options(options: RenderOptions, max_samples: int) -> tuple[int, int]:
