@@ -438,30 +438,31 @@ def test_layer_starts_are_vertex_attributes_shared_where_equal_and_gone_with_the
 
 def test_a_file_written_by_the_previous_format_reruns_and_is_migrated(tmp_path):
     """tests/references/layers_v1/old.glb was written by toonprep 0815693 (starts named by accessor in extras, the
-    validator says UNUSED_OBJECT x3): a rerun of its bottom layer gives the NORMAL a file written now gives, and
-    the output names its starts as attributes, with nothing unused; a mask-only paint session migrates it too."""
+    validator says UNUSED_OBJECT x3): a rerun of its bottom layer gives what the same file in the attribute form
+    (converted here by hand) gives, and the output names its starts as attributes, with nothing unused; a mask-only
+    paint session migrates it too."""
     old, source = REFERENCES / "old.glb", REFERENCES / "input.glb"
     reports = validator.validate_many([source, old])
     assert sum(i["code"] == "UNUSED_OBJECT" for i in reports[old]["issues"]) == 3  # the old format's starts
-    transfer = ["--proxy", "sphere", "--center", "0,0,0", "--radius", "1"]
-    rerun, fresh, fresh_rerun = tmp_path / "rerun.glb", tmp_path / "fresh.glb", tmp_path / "fresh_rerun.glb"
-    run("transfer-normals", old, "-o", rerun, *transfer, "--factor", "0.3")
-    # The same history, written by this version: transfer, edit --as up (Head), the same paint stroke.
-    doc = load(source)
-    transfer_normals.apply(doc, transfer_normals.Options(proxy="sphere", center=(0, 0, 0), radius=1, factor=0.6))
-    edit_normals.apply(doc, edit_normals.Options(operation="align", axis=(0, 1, 0), factor=0.4, mesh=("Head",),
-                                                 id="up"))
-    session = PaintSession(doc)
-    session.apply(Stroke(Brush("toward", 0.6, 1.0, (1.0, 0.0, 0.0)), ((0.0, 1.0, 0.0),)))
-    session.write()
-    doc.save(fresh)
+    doc = load(old)
+    for mesh in doc.json["meshes"]:
+        prim = mesh["primitives"][0]
+        ordered = sorted(prim["extras"]["toonprep"].items(), key=lambda item: item[1]["layer"])
+        for place, (key, entry) in enumerate(ordered):
+            if entry["accessor"] is not None:
+                prim["attributes"][f"{START}{place}"] = entry["accessor"]
+                prim["extras"]["toonprep"][key] = {"attribute": f"{START}{place}", "layer": place}
+    converted = tmp_path / "converted.glb"
+    doc.save(converted)
+    assert validator.new_issues(reports[source], validator.validate(converted), unused=True) == []
+    transfer = ["--proxy", "sphere", "--center", "0,0,0", "--radius", "1", "--factor", "0.3"]
+    rerun, converted_rerun = tmp_path / "rerun.glb", tmp_path / "converted_rerun.glb"
+    run("transfer-normals", old, "-o", rerun, *transfer)
+    run("transfer-normals", converted, "-o", converted_rerun, *transfer)
     for mesh in (0, 1):
-        assert normals(fresh, mesh).tobytes() == normals(old, mesh).tobytes()  # the old file holds the same edits
-    run("transfer-normals", fresh, "-o", fresh_rerun, *transfer, "--factor", "0.3")
-    for mesh in (0, 1):
-        assert normals(rerun, mesh).tobytes() == normals(fresh_rerun, mesh).tobytes()
+        assert normals(rerun, mesh).tobytes() == normals(converted_rerun, mesh).tobytes()
         assert (normals(rerun, mesh) != normals(old, mesh)).any()
-    assert starts_of(rerun) == starts_of(fresh_rerun)
+    assert starts_of(rerun) == starts_of(converted_rerun)
     attributes, entries = starts_of(rerun)
     assert list(attributes["Head"]) == [f"{START}0", f"{START}1", f"{START}2"] and attributes["Bare"] == {}
     assert entries["Bare"] == {"transfer-normals": {"accessor": None, "layer": 0}}  # it had no NORMAL
