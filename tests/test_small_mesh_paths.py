@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import corpus_params
 
+from toonprep.geometry import adjacency as A
 from toonprep.geometry import normals as N
 from toonprep.geometry import weld as W
 from toonprep.geometry.lazy_jit import SMALL
@@ -44,6 +45,25 @@ def check_normals(points: np.ndarray, tri: np.ndarray, group: np.ndarray, fallba
             assert out.dtype == np.float32 and np.isfinite(out).all()
 
 
+def check_adjacency(tri: np.ndarray, ids: np.ndarray, face_normals: np.ndarray | None) -> None:
+    """Every stage of triangle adjacency and edge grouping, numpy path against the kernel, with and without face
+    normals, both winding rules and both border modes."""
+    for normals in ([None, face_normals] if face_normals is not None else [None]):
+        tri32, ids32, normals64 = A._checked_mesh(tri, ids, normals)
+        corners, degenerate = A._corner_ids(tri32, ids32, normals64)
+        fast_corners, fast_degenerate = A._corner_ids_numpy(tri32, ids32, normals64)
+        assert same_bits(fast_corners, corners) and same_bits(fast_degenerate, degenerate)
+        half_edges, starts = A._group_half_edges(corners, degenerate, ids32.shape[0])
+        fast_half_edges, fast_starts = A._group_half_edges_numpy(corners, degenerate, ids32.shape[0])
+        assert same_bits(fast_half_edges, half_edges) and same_bits(fast_starts, starts)
+        for ignore_winding in (False, True):
+            mate, *counts = A._pair_half_edges(corners, half_edges, starts, normals64, ignore_winding)
+            fast_mate, *fast_counts = A._pair_half_edges_numpy(corners, half_edges, starts, normals64, ignore_winding)
+            assert same_bits(fast_mate, mate) and fast_counts == list(counts)
+            for repeat in (False, True):
+                assert same_bits(A._adjacency_rows_numpy(tri32, mate, repeat), A._adjacency_rows(tri32, mate, repeat))
+
+
 def fallbacks_of(normals: np.ndarray | None) -> list[np.ndarray]:
     found = [np.zeros((0, 3), np.float32)]
     if normals is not None:
@@ -67,6 +87,7 @@ def test_corpus_numpy_paths_match_the_kernels(path):
         group, _ = W.weld_positions(points)
         for grouping in (group, np.arange(points.shape[0], dtype=np.int64)):
             check_normals(points, prim.triangles, grouping, fallbacks_of(prim.normals))
+        check_adjacency(prim.triangles, group, N.face_normals(points, prim.triangles))
 
 
 def test_degenerate_cancelling_and_isolated_vertices():
@@ -158,7 +179,8 @@ def test_numpy_budget_then_kernels():
 
 
 def test_small_bake_never_starts_numba(tmp_path):
-    """The whole command on a small asset neither imports numba nor scipy (the start-up the numpy paths avoid)."""
+    """The whole command on a small asset neither imports numba nor scipy (the start-up the numpy paths avoid), nor
+    do build-adjacency and the demo (model, bake, adjacency, inspect)."""
     from toonprep.demo import demo_document
 
     source = tmp_path / "robot.glb"
@@ -168,6 +190,8 @@ def test_small_bake_never_starts_numba(tmp_path):
         "from toonprep_cli.main import main\n"
         f"assert main(['bake-outline-normals', {str(source)!r}, '-o', {str(tmp_path / 'out.glb')!r}, '-q']) == 0\n"
         "assert main(['inspect', sys.argv[1]]) == 0\n"
+        f"assert main(['build-adjacency', {str(source)!r}, '-o', {str(tmp_path / 'adjacency.glb')!r}, '-q']) == 0\n"
+        "assert main(['demo', '--no-preview', '-q']) == 0\n"
         "heavy = [m for m in ('numba', 'scipy', 'llvmlite', 'trimesh') if m in sys.modules]\n"
         "assert not heavy, heavy\n"
     )
@@ -177,3 +201,24 @@ def test_small_bake_never_starts_numba(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert not (tmp_path / "cache").exists()
+
+
+def test_adjacency_of_non_manifold_fans_windings_and_degenerates():
+    """Fans of 3 to 5 triangles on one edge (some wound against the others, one with equal normals: ties), an edge
+    two triangles run the same way, zero-area and repeated-corner triangles, an unused vertex, normals that
+    overflow: the numpy paths give the kernels' arrays."""
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(40, 3))
+    points[30] = points[31] = points[32]  # one position three times
+    tri = [[0, 1, 2], [1, 0, 3], [0, 1, 4], [1, 0, 5], [0, 1, 2],  # a fan of 5 on edge 0-1, a repeated triangle
+           [6, 7, 8], [6, 7, 9], [7, 6, 10],  # a fan of 3, two wound alike
+           [11, 12, 13], [11, 12, 14],  # two triangles running one edge the same way
+           [15, 16, 17], [16, 15, 18], [17, 16, 19],  # manifold
+           [20, 20, 21], [30, 31, 22], [23, 24, 25], [26, 27, 28]]
+    tri = np.array(tri, np.int64)
+    ids, _ = W.weld_positions(points.astype(np.float32))
+    normals = N.face_normals(points, tri).astype(np.float64)
+    normals[15] = 0.0  # zero area
+    normals[16] = [1e200, 1e200, 0.0]  # squares overflow: degenerate
+    check_adjacency(tri, ids, normals)
+    check_adjacency(tri[:0], ids, normals[:0])

@@ -12,6 +12,10 @@ ids of the edge and traverse it in opposite directions.
 
 ``edge_groups`` is the shared first step: it sorts the half-edges of a mesh by undirected position edge, so that
 ``triangle_adjacency`` and ``toonprep.geometry.edges`` see the same edges.
+
+Small meshes take vectorised numpy paths instead of the numba kernels (no numba start-up; work = half-edges +
+vertices, see :func:`~toonprep.geometry.lazy_jit.prefer_numpy`); they give the same arrays bit for bit
+(tests/test_small_mesh_paths.py).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from toonprep.errors import require
-from toonprep.geometry.lazy_jit import njit
+from toonprep.geometry.lazy_jit import njit, prefer_numpy
 
 BORDER_MODES = ("opposite", "repeat")
 
@@ -54,8 +58,9 @@ def edge_groups(triangles: np.ndarray, vertex_ids: np.ndarray, face_normals: np.
     one position id count as degenerate. Degenerate triangles belong to no group. Runs in O(m + n).
     """
     tri, ids, normals = _checked_mesh(triangles, vertex_ids, face_normals)
-    corner_ids, degenerate = _corner_ids(tri, ids, normals)
-    half_edges, starts = _group_half_edges(corner_ids, degenerate, ids.shape[0])
+    kernels = _NUMPY if prefer_numpy(3 * tri.shape[0] + ids.shape[0]) else _KERNELS
+    corner_ids, degenerate = kernels.corner_ids(tri, ids, normals)
+    half_edges, starts = kernels.group_half_edges(corner_ids, degenerate, ids.shape[0])
     return EdgeGroups(tri, corner_ids, degenerate, half_edges, starts)
 
 
@@ -94,12 +99,13 @@ def triangle_adjacency(
     """
     require(border in BORDER_MODES, f"border must be one of {', '.join(BORDER_MODES)}, not {border!r}")
     tri, ids, normals = _checked_mesh(triangles, vertex_ids, face_normals)
-    corner_ids, degenerate = _corner_ids(tri, ids, normals)
-    half_edges, starts = _group_half_edges(corner_ids, degenerate, ids.shape[0])
-    mate, border_edges, non_manifold, inconsistent = _pair_half_edges(
+    kernels = _NUMPY if prefer_numpy(3 * tri.shape[0] + ids.shape[0]) else _KERNELS
+    corner_ids, degenerate = kernels.corner_ids(tri, ids, normals)
+    half_edges, starts = kernels.group_half_edges(corner_ids, degenerate, ids.shape[0])
+    mate, border_edges, non_manifold, inconsistent = kernels.pair_half_edges(
         corner_ids, half_edges, starts, normals, bool(ignore_winding)
     )
-    adjacency = _adjacency_rows(tri, mate, border == "repeat")
+    adjacency = kernels.adjacency_rows(tri, mate, border == "repeat")
     report = {
         "triangles": int(tri.shape[0]),
         "border_edges": int(border_edges),
@@ -311,5 +317,104 @@ def _adjacency_rows(triangles, mate, repeat):
                 out[t, 2 * e + 1] = triangles[t, (e + 2) % 3]
     return out
 
+
+# ------------------------------------------------------------------------------------------------ numpy paths
+# The kernels above, vectorised, for small meshes: the same comparisons and float64 operations, and the same orders
+# (sorts are stable where the kernels' are), so the arrays are bit-identical.
+
+
+def _corner_ids_numpy(triangles, vertex_ids, normals):
+    """:func:`_corner_ids` vectorised."""
+    corner_ids = vertex_ids[triangles]
+    a, b, c = corner_ids[:, 0], corner_ids[:, 1], corner_ids[:, 2]
+    degenerate = (a == b) | (b == c) | (c == a)
+    if normals.shape[0] > 0:
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is a degenerate triangle, as in the kernel
+            squared = normals[:, 0] ** 2 + normals[:, 1] ** 2 + normals[:, 2] ** 2
+        degenerate |= ~((squared > 0.0) & (squared < np.inf))
+    return corner_ids, degenerate
+
+
+def _group_half_edges_numpy(corner_ids, degenerate, id_count):
+    """:func:`_group_half_edges` by one stable sort on (smaller id, larger id); half-edges start in id order."""
+    live = np.flatnonzero(~degenerate)
+    h = (3 * live[:, None] + np.arange(3)).reshape(-1)
+    start = corner_ids[live].reshape(-1)
+    end = corner_ids[live][:, [1, 2, 0]].reshape(-1)
+    low, high = np.minimum(start, end), np.maximum(start, end)
+    order = np.lexsort((high, low))
+    low, high = low[order], high[order]
+    first = np.ones(order.shape[0], dtype=bool)  # a half-edge that starts a group
+    first[1:] = (low[1:] != low[:-1]) | (high[1:] != high[:-1])
+    starts = np.append(np.flatnonzero(first), order.shape[0]).astype(np.int32)
+    return h[order].astype(np.int32), starts
+
+
+def _runs_forward_numpy(corner_ids, h):
+    """:func:`_runs_forward` on an array of half-edges."""
+    t, e = h // 3, h % 3
+    return corner_ids[t, e] < corner_ids[t, (e + 1) % 3]
+
+
+def _pair_half_edges_numpy(corner_ids, half_edges, starts, normals, ignore_winding):
+    """:func:`_pair_half_edges`: edges of two triangles vectorised, non-manifold fans (rare) one by one."""
+    mate = np.full(corner_ids.shape[0] * 3, -1, np.int32)
+    size = np.diff(starts)
+    two = starts[:-1][size == 2]
+    h0, h1 = half_edges[two], half_edges[two + 1]
+    opposite = _runs_forward_numpy(corner_ids, h0) != _runs_forward_numpy(corner_ids, h1)
+    paired = opposite | ignore_winding
+    mate[h0[paired]] = h1[paired]
+    mate[h1[paired]] = h0[paired]
+    fans = np.flatnonzero(size >= 3)
+    for g in fans:
+        _pair_fan_numpy(corner_ids, half_edges[starts[g] : starts[g + 1]], normals, ignore_winding, mate)
+    return mate, int(np.count_nonzero(size == 1)), int(fans.shape[0]), int(np.count_nonzero(~opposite))
+
+
+def _pair_fan_numpy(corner_ids, fan, normals, ignore_winding, mate):
+    """:func:`_pair_fan`: the candidate pairs in the kernel's (i, j) order, scored alike, taken greedily."""
+    i, j = np.triu_indices(fan.shape[0], 1)
+    forward = _runs_forward_numpy(corner_ids, fan)
+    keep = (forward[i] != forward[j]) | ignore_winding
+    first, second = fan[i[keep]], fan[j[keep]]
+    if normals.shape[0] > 0:
+        n0, n1 = normals[first // 3], normals[second // 3]
+        with np.errstate(over="ignore", invalid="ignore"):
+            dot = n0[:, 0] * n1[:, 0] + n0[:, 1] * n1[:, 1] + n0[:, 2] * n1[:, 2]
+            sq0 = n0[:, 0] ** 2 + n0[:, 1] ** 2 + n0[:, 2] ** 2
+            sq1 = n1[:, 0] ** 2 + n1[:, 1] ** 2 + n1[:, 2] ** 2
+            score = dot / np.sqrt(sq0 * sq1)
+    else:
+        score = np.zeros(first.shape[0])
+    for c in np.argsort(-score, kind="stable").tolist():
+        a, b = first[c], second[c]
+        if mate[a] < 0 and mate[b] < 0:
+            mate[a] = b
+            mate[b] = a
+
+
+def _adjacency_rows_numpy(triangles, mate, repeat):
+    """:func:`_adjacency_rows` vectorised."""
+    m = triangles.shape[0]
+    out = np.empty((m, 6), np.uint32)
+    out[:, 0::2] = triangles
+    partner = mate.reshape(m, 3)
+    h = np.maximum(partner, 0)
+    across = triangles[h // 3, (h % 3 + 2) % 3]
+    border = triangles if repeat else triangles[:, [2, 0, 1]]
+    out[:, 1::2] = np.where(partner >= 0, across, border)
+    return out
+
+
+class _Path(NamedTuple):
+    corner_ids: object
+    group_half_edges: object
+    pair_half_edges: object
+    adjacency_rows: object
+
+
+_KERNELS = _Path(_corner_ids, _group_half_edges, _pair_half_edges, _adjacency_rows)
+_NUMPY = _Path(_corner_ids_numpy, _group_half_edges_numpy, _pair_half_edges_numpy, _adjacency_rows_numpy)
 
 __all__ = ["BORDER_MODES", "EdgeGroups", "edge_groups", "triangle_adjacency"]
