@@ -435,3 +435,22 @@ def test_direct_frames_are_the_default_frames_to_one_level(tmp_path, renderer):
                                       renderer.render(scene, camera, options, direct=True))
         finally:
             scene.release()
+
+
+def test_overlay_blend_is_source_over_rounded_and_clipped():
+    from toonprep.xpresent import Overlay, XPresenter
+
+    rng = np.random.default_rng(5)
+    rgba = rng.integers(0, 256, (30, 50, 4), dtype=np.uint8)
+    frame = rng.integers(0, 256, (40, 60, 4), dtype=np.uint8)  # B, G, R, X
+    blended = frame.copy()
+    Overlay(20, -5, rgba).blend(blended)  # hangs over the right and top edges
+    source = rgba[5:, :40].astype(np.float64)
+    alpha = source[..., 3:] / 255.0
+    expected = np.rint(source[..., 2::-1] * alpha + frame[:25, 20:, :3] * (1.0 - alpha))
+    assert np.array_equal(blended[:25, 20:, :3], expected)
+    untouched = np.ones(frame.shape[:2], bool)
+    untouched[:25, 20:] = False
+    assert np.array_equal(blended[untouched], frame[untouched])  # outside the overlay, and the X byte, as they were
+    assert np.array_equal(blended[..., 3], frame[..., 3])
+    assert XPresenter.open(0x400002, "localhost:10.0") is None  # a remote display: no shared memory (VTK draws)

@@ -421,8 +421,8 @@ class ToonWindow:
             self._pending.result()
             self._pending = None
         if self._drag_times:  # drag frames slower than the budget: the next drags draw half the pixels a side
-            slow = float(np.median(self._drag_times)) > DRAG_FRAME_BUDGET * 1.5
-            self._drag_scale = 0.5 if slow and self._drag_scale == 1.0 and self.auto_drag_scale else self._drag_scale
+            if self.auto_drag_scale and float(np.median(self._drag_times)) > 1.5 * DRAG_FRAME_BUDGET:
+                self._drag_scale = 0.5
             self._drag_times = []
         self._dirty = False
         self._present(self.frame())
@@ -433,8 +433,8 @@ class ToonWindow:
 
     def _render_drag(self) -> None:
         """A drag frame, pipelined: the renderer's thread draws the next frame (for the camera now) while this
-        thread shows the one it finished, so the GL work and VTK's upload and swap overlap on the two threads. The
-        HUD stays as it was (VTK rasterises text anew when it changes)."""
+        thread shows the one it finished (:meth:`_present_direct`, else through VTK), so the two overlap. The HUD
+        stays as it was (VTK rasterises text anew when it changes)."""
         image = None
         if self._pending is not None:
             image = self._pending.result()

@@ -3,8 +3,9 @@
 :class:`XPresenter` puts an (H, W, 4) uint8 RGBA image, top row first, into an existing X window (VTK's) with
 ``XShmPutImage`` from a shared-memory XImage: no OpenGL context, texture upload or swap in between, so a drag frame
 costs the conversion to the window's 32-bit BGRX pixels and the X server's copy. It works only on a local X server
-with MIT-SHM and a 24/32-bit TrueColor visual with red in bits 16-23 (any X.Org or Xvfb screen);
-:func:`XPresenter.open` returns None elsewhere and the caller draws through VTK instead.
+(``DISPLAY`` ``:N`` or ``unix:N``) with MIT-SHM and a 24/32-bit TrueColor visual with red in bits 16-23 (any X.Org
+or Xvfb screen); :func:`XPresenter.open` returns None elsewhere, and :meth:`XPresenter.show` False when the server
+refuses the segment, and the caller draws through VTK instead.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 
 _IPC_PRIVATE, _IPC_CREAT, _IPC_RMID = 0, 0o1000, 0
 _Z_PIXMAP = 2
+_ERROR_HANDLER = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
 
 
 class _ShmInfo(ctypes.Structure):
@@ -123,6 +125,8 @@ class XPresenter:
             return None
         xlib, xext, _ = libraries
         name = display_name if display_name is not None else os.environ.get("DISPLAY", "")
+        if not name.startswith((":", "unix:")):  # shared memory needs the X server on this machine
+            return None
         display = xlib.XOpenDisplay(name.encode())
         if not display:
             return None
@@ -153,10 +157,14 @@ class XPresenter:
         shm.shmaddr = address
         shm.readOnly = 0
         image.contents.data = address
+        failed: list[int] = []
+        handler = _ERROR_HANDLER(lambda display, event: failed.append(1) or 0)  # Xlib's own would exit
+        previous = self._xlib.XSetErrorHandler(ctypes.cast(handler, ctypes.c_void_p))
         attached = self._xext.XShmAttach(self._display, ctypes.byref(shm))
-        self._xlib.XSync(self._display, 0)
+        self._xlib.XSync(self._display, 0)  # the server's answer (BadAccess where it cannot map the segment)
+        self._xlib.XSetErrorHandler(previous)
         self._libc.shmctl(shm.shmid, _IPC_RMID, None)  # freed once both sides detach
-        if not attached:
+        if not attached or failed:
             self._libc.shmdt(ctypes.c_void_p(address))
             return False
         self._image, self._size = image, (width, height)
