@@ -95,3 +95,19 @@ def test_every_toonprep_kernel_goes_through_the_lazy_njit():
         if direct.search(path.read_text(encoding="utf-8"))
     ]
     assert not offenders, f"use 'from toonprep.geometry.lazy_jit import njit' in {offenders}"
+
+
+def test_numba_starts_without_scipy_and_its_linear_algebra_still_works(tmp_path):
+    """toonprep's first kernel starts numba without its BLAS probe (no scipy.linalg: 0.2 s of start-up); a numba
+    function of other code that uses np.dot afterwards still compiles and loads scipy's BLAS itself."""
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "from toonprep.geometry import weld\n"
+        "weld._hash_groups(np.zeros((3, 3), np.uint32))\n"
+        "assert 'numba' in sys.modules and 'scipy.linalg' not in sys.modules, sorted(sys.modules)\n"
+        "import numba\n"
+        "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
+        "print(dot(np.arange(3.0), np.arange(3.0)), 'scipy.linalg' in sys.modules)\n"
+    )
+    assert run_python(code, tmp_path) == "5.0 True"

@@ -1,8 +1,9 @@
 """numba kernels decorated on first call, so that importing a geometry module neither imports nor starts numba.
 
-Importing numba and starting its CPU target (which loads every typing registry, and scipy's BLAS through them)
-costs about 0.6 s before the first cached kernel runs. Commands on small meshes take the pure-numpy paths of the
-kernel modules instead (:func:`prefer_numpy`) and never pay it; this module is what lets them not import numba.
+Importing numba and starting its CPU target (which loads every typing registry) costs about 0.3 s before the first
+cached kernel runs, and 0.2 s more when numba's start-up probe for scipy's BLAS runs (:func:`_skip_blas_probe`).
+Commands on small meshes take the pure-numpy paths of the kernel modules instead (:func:`prefer_numpy`) and never
+pay it; this module is what lets them not import numba.
 
 ``@njit(...)`` from here takes numba's ``njit`` options and applies them the first time any kernel of the module is
 called (or a numba attribute such as ``signatures`` is asked for). At that moment, for that module:
@@ -27,7 +28,7 @@ from collections.abc import Callable
 from typing import Any
 
 #: The work (vertices, corners: each kernel module says what it counts) the numpy paths of one process may take in
-#: all before the kernels are used instead (:func:`prefer_numpy`): about 0.05 s of numpy, against numba's 0.6 s
+#: all before the kernels are used instead (:func:`prefer_numpy`): about 0.05 s of numpy, against numba's 0.3 s
 #: start-up. Each numpy path gives bit-identical results (tests/test_small_mesh_paths.py).
 SMALL = 200_000
 
@@ -106,6 +107,7 @@ def _bind(module_name: str) -> None:
         from toonprep.geometry import jit_cache
 
         _started = True
+        _skip_blas_probe()
 
         jit_cache.install()
         _listen()
@@ -118,6 +120,36 @@ def _bind(module_name: str) -> None:
         for name, value in list(names.items()):
             if isinstance(value, LazyKernel):
                 names[name] = value.dispatcher  # a kernel of this module, or one imported from another
+
+
+def _skip_blas_probe() -> None:
+    """Start numba's array support without its BLAS probe, which imports scipy.linalg (0.19 s of numba's 0.45 s
+    start-up, before the first cached kernel runs).
+
+    ``numba.np.arraymath`` asks on import whether scipy's BLAS is there, and uses the answer only to pick BLAS for
+    ``np.correlate`` and ``np.convolve`` of floats, which no toonprep kernel calls; numba's linear algebra
+    (``np.dot``, ``np.linalg``) asks again when a kernel uses it and then loads scipy. So arraymath is imported here
+    with the probe answering "no BLAS", once, unless numba's arrays were started before toonprep's first kernel
+    (by other code in the process, which then keeps numba's own answer). Where numba's names differ (another
+    release), nothing is changed."""
+    if "numba.np.arraymath" in sys.modules:
+        return
+    from numba.np import linalg
+
+    probe = getattr(linalg, "ensure_blas", None)
+    if probe is None:
+        return
+
+    def no_blas() -> None:
+        raise ImportError("toonprep: numba's start-up BLAS probe skipped (no toonprep kernel needs BLAS)")
+
+    linalg.ensure_blas = no_blas
+    try:
+        from numba.np import arraymath
+    finally:
+        linalg.ensure_blas = probe
+    if getattr(arraymath, "ensure_blas", None) is no_blas:
+        arraymath.ensure_blas = probe
 
 
 def _listen() -> None:
