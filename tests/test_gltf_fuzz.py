@@ -261,3 +261,32 @@ def test_a_malformed_material_is_one_line_in_the_renderer(factor, tmp_path, caps
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "its material is malformed" in err[0], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["odd.glb"]
+
+
+def test_a_texture_without_its_image_and_odd_morph_weights_in_the_renderer(models_dir, tmp_path, capsys, renderer):
+    """Found by the fuzzer: a texture naming an image that does not exist (IndexError), morph weights that are not
+    a list (TypeError) and a morph target POSITION that is not VEC3 (a broadcast error in the bake) stopped with an
+    internal error. Each is now one error line: the first and last from the reader's structural checks."""
+    gltf, binary = container.parse_glb((models_dir / "BoxTextured.glb").read_bytes())
+    gltf["textures"][0]["source"] = 4
+    source = tmp_path / "no_image.glb"
+    source.write_bytes(container.build_glb(gltf, binary))
+    assert main(["preview", str(source), "-o", str(tmp_path / "p.png"), "--size", "32x32"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["toonprep: error: texture 0 names image 4, which does not exist"], err
+    gltf, binary = container.parse_glb((models_dir / "AnimatedMorphCube.glb").read_bytes())
+    prim = gltf["meshes"][0]["primitives"][0]
+    prim["targets"][0]["POSITION"] = prim["attributes"]["TANGENT"]
+    source = tmp_path / "target.glb"
+    source.write_bytes(container.build_glb(gltf, binary))
+    assert main(["bake-outline-normals", str(source), "-o", str(tmp_path / "b.glb")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "morph target 0 POSITION must be VEC3" in err[0], err
+    gltf, binary = container.parse_glb((models_dir / "AnimatedMorphCube.glb").read_bytes())
+    gltf["meshes"][0]["weights"] = 4
+    source = tmp_path / "weights.glb"
+    source.write_bytes(container.build_glb(gltf, binary))
+    assert main(["preview", str(source), "-o", str(tmp_path / "q.png"), "--size", "32x32"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "morph weights must be a list of numbers" in err[0], err
+    assert not (tmp_path / "q.png").exists() and not (tmp_path / "b.glb").exists()

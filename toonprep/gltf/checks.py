@@ -126,6 +126,9 @@ def check_structure(gltf: dict[str, Any]) -> None:
     for i, image in enumerate(gltf.get("images", [])):
         if "bufferView" in image and not _is_index(image["bufferView"], counts["bufferViews"]):
             raise ToonprepError(f"image {i} names a missing bufferView")
+    for i, texture in enumerate(gltf.get("textures", [])):
+        if "source" in texture and not _is_index(texture["source"], counts["images"]):
+            raise ToonprepError(f"texture {i} names image {texture['source']!r}, which does not exist")
     if not isinstance(gltf.get("asset", {}).get("extras", {}), (dict, list, str, int, float, bool, type(None))):
         raise ToonprepError("asset.extras is invalid")
 
@@ -157,6 +160,8 @@ def _check_primitive(prim: dict[str, Any], where: str, counts: dict[str, int], a
         for name, index in target.items():
             if not _is_index(index, counts["accessors"]):
                 raise ToonprepError(f"{where}: morph target {t} {name} names a missing accessor")
+            if name in ("POSITION", "NORMAL", "TANGENT") and accessors[index].get("type") != "VEC3":
+                raise ToonprepError(f"{where}: morph target {t} {name} must be VEC3, accessor {index} is not")
     for key in ("extensions", "extras"):
         if key in prim and not isinstance(prim[key], (dict, list, str, int, float, bool, type(None))):
             raise ToonprepError(f"{where}: invalid {key}")

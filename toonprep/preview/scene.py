@@ -151,7 +151,9 @@ def draw_items(doc: Document, outline: str | OutlineSource = "auto", embedded_ra
     for instance in mesh_instances(doc):
         mesh = gltf["meshes"][instance.mesh]
         node = gltf["nodes"][instance.node]
-        weights = list(node.get("weights", mesh.get("weights", [])))
+        weights = node.get("weights", mesh.get("weights", []))
+        if not isinstance(weights, list) or not all(isinstance(w, (int, float)) for w in weights):
+            raise ToonprepError(f"node {instance.node}: morph weights must be a list of numbers, not {weights!r:.40}")
         if animated is not None and instance.node in animated[1]:
             weights = list(animated[1][instance.node])
         skin_matrices = None
