@@ -105,6 +105,13 @@ def test_liltoon_then_masks_shares_only_the_alpha(head, tmp_path, capsys):
     bake_masks.remove(doc)
     doc.save(tmp_path / "unmasked.glb")
     assert (tmp_path / "unmasked.glb").read_bytes() == outlined.read_bytes()
+    # removing the outline bake leaves the masks' width, in a white set (as bake-masks alone would have made it)
+    doc = load(both)
+    bake_outline_normals.remove(doc)
+    doc.save(tmp_path / "unoutlined.glb")
+    assert np.array_equal(codes(tmp_path / "unoutlined.glb"), codes(width_only))
+    assert np.array_equal(draw_items(load(tmp_path / "unoutlined.glb")).items[0].masks[:, 1],
+                          draw_items(load(width_only)).items[0].masks[:, 1])
     item = draw_items(load(both)).items[0]
     assert item.masks is None and np.allclose(item.outline[:, 3], codes(both)[:, 3] / 255.0, atol=1e-6)
     reports = validator.validate_many([head, both])

@@ -327,6 +327,40 @@ def _check(prim: Primitive, plan: Plan, options: Options) -> None:
                                 f"remove), or choose another channel")
 
 
+def held_by_outline(prim: Primitive, channels: list[str]) -> tuple[str, np.ndarray] | None:
+    """(bake-masks' set, its values) where the set is one of ``channels`` bake-outline-normals wrote (the masks'
+    width then lives in the outline's alpha): what :func:`take_back` puts back once the outline bake is removed."""
+    record = masks_record(prim)
+    if record is None or record["channel"] not in channels or record["channel"] not in prim.attributes:
+        return None
+    return record["channel"], _rgba(prim.attribute(record["channel"]), prim.vertex_count)
+
+
+def take_back(prim: Primitive, channel: str, values: np.ndarray) -> None:
+    """bake-outline-normals was removed from ``channel``, whose ``values`` (:func:`held_by_outline`) held
+    bake-masks' components: the ones that still hold what bake-masks wrote go into the set as the removal left
+    it (the set before the outline bake, or a new white set), which becomes the set bake-masks keeps as the one
+    before it, so removing bake-masks later gives back the file as it was before both. Nothing is written where
+    the set the removal put back already holds them (bake-masks came first: its own set is back)."""
+    record, n = masks_record(prim), prim.vertex_count
+    baked = _rgba(prim.doc.read_accessor(record["accessor"]), n)
+    carried = ["rgba".index(c) for c in record["components"]
+               if np.array_equal(values[:, "rgba".index(c)], baked[:, "rgba".index(c)])]
+    had = channel in prim.attributes
+    base = _rgba(prim.attribute(channel), n) if had else np.ones((n, 4))
+    if not carried or np.array_equal(base[:, carried], values[:, carried]):
+        return
+    owned = prim.toonprep_extras()
+    if had:
+        owned[_ORIGINAL + channel] = {"accessor": prim.attributes[channel], "channel": channel,
+                                      "position": list(prim.attributes).index(channel)}
+    else:
+        owned.pop(_ORIGINAL + channel, None)
+    out = base.copy()
+    out[:, carried] = values[:, carried]
+    record["accessor"] = _write(prim, channel, out, _encoding(prim, channel, Options()))
+
+
 def _goes_with_the_bake(prim: Primitive, record: dict[str, Any]) -> bool:
     """Whether undoing the bake ``record`` describes removes its set (:func:`_unbake`): the bake made it, no
     outline bake took it since, and no vertex was painted there since."""

@@ -309,12 +309,19 @@ def remove(doc: Document) -> dict[str, Any]:
     drop its record (and ``primitive.extras`` where the bake created it; see :meth:`Document.unrecord_step`).
     A NORMAL bake generated that a later edit replaced is the edit's and stays; a COLOR/TEXCOORD set bake added
     below one another step added since becomes a neutral set (white, zero) so the sets stay contiguous.
+    bake-masks' width, where it took the alpha of the outline's COLOR set, stays in the set put back (or a new
+    white one: :func:`toonprep.steps.bake_masks.take_back`).
     Returns ``{"primitives": n, "restored": [channel, ...]}`` (n = primitives that had a bake)."""
+    from toonprep.steps import bake_masks
+
     count, restored = 0, []
     for prim in doc.primitives(triangles_only=False):
         if _record(prim) is not None or _kept(prim):
             count += 1
+            masks = bake_masks.held_by_outline(prim, (_record(prim) or {}).get("channels", []))
             restored += _unbake(prim)[0]
+            if masks is not None:
+                bake_masks.take_back(prim, *masks)  # bake-masks' width in the set's alpha stays
     doc.unrecord_step(NAME)
     return {"primitives": count, "restored": restored}
 
