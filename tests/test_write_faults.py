@@ -397,15 +397,15 @@ def _previous_run(template, inputs, out: Path, capsys) -> dict[str, bytes]:
 
 @contextlib.contextmanager
 def _fault_at(stage: str, k: int, out: Path, fault: BaseException):
-    """Raise ``fault`` at the ``k``-th file written under ``out``: while writing its temporary file (``write``) or
-    at its rename onto the target (``rename``). The writer's own code runs, only the system call fails."""
+    """Raise ``fault`` at the ``k``-th file written into the folder ``out``: while writing its temporary file
+    (``write``) or at its rename onto the target (``rename``). The writer's own code runs, only that call fails."""
     from toonprep.gltf import atomic
 
     calls = {"n": 0}
     real_write, real_replace = atomic._write_temp, os.replace
 
     def hit(target) -> bool:
-        if not str(target).startswith(str(out)):
+        if Path(target).parent != out:
             return False
         calls["n"] += 1
         return calls["n"] - 1 == k
@@ -452,6 +452,24 @@ def test_a_fault_at_any_file_of_a_set_changes_none(command, template, gl, stage,
     assert status == 0, err
     after = _snapshot(out)
     assert sorted(after) == sorted(before) and all(after[name] != before[name] for name in before)
+
+
+def test_a_pipeline_report_is_written_whole_or_not_at_all(inputs, tmp_path, capsys):
+    """run --report writes report.json and index.html as one set: a fault at either leaves the last report."""
+    report = tmp_path / "report"
+    argv = ["run", str(inputs["PIPELINE"]), str(inputs["IN"]), "-o", str(tmp_path / "build"), "--report",
+            str(report)]
+    assert main(argv) == 0
+    for name in ("report.json", "index.html"):
+        (report / name).write_bytes((report / name).read_bytes() + b" ")  # the last run's report
+    before = _snapshot(report)
+    for stage in ("write", "rename"):
+        for k in (0, 1):
+            with _fault_at(stage, k, report, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))) as calls:
+                status = main(argv)
+            capsys.readouterr()
+            assert status == 2 and calls["n"] > k
+            assert _snapshot(report) == before, (stage, k)
 
 
 @pytest.mark.parametrize(("command", "template", "gl"), SETS, ids=[c[0] for c in SETS])

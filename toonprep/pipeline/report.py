@@ -94,12 +94,13 @@ def _pictures_note(results: list[dict[str, Any]], wanted: bool) -> str:
 
 
 def write_report(folder: Path, data: dict[str, Any]) -> None:
-    """``folder/report.json`` and ``folder/index.html`` (atomically); unused pictures in ``folder/images`` go."""
-    from ..gltf import write_atomic
+    """``folder/report.json`` and ``folder/index.html`` (together, all or none); unused pictures in ``folder/images``
+    go."""
+    from ..gltf.atomic import write_files_atomic
 
     folder = Path(folder)
-    write_atomic(folder / "report.json", json.dumps(data, indent=2, default=str).encode() + b"\n")
-    write_atomic(folder / "index.html", render_html(data, folder).encode())
+    write_files_atomic({folder / "report.json": json.dumps(data, indent=2, default=str).encode() + b"\n",
+                        folder / "index.html": render_html(data, folder).encode()})
     used = {Path(r["picture"]).name for r in data["files"] if r.get("picture")}
     images = folder / "images"
     if images.is_dir():
