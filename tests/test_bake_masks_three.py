@@ -27,19 +27,10 @@ def differing(a: np.ndarray, b: np.ndarray, step: int = 24) -> float:
     return float(np.mean(np.abs(a.astype(int) - b.astype(int)).max(axis=-1) > step))
 
 
-def test_three_module_draws_the_masks_like_the_previewer(renderer, tmp_path):
-    browser.require()
-    source = MODELS / "LeePerrySmith.glb"
-    if not source.is_file():
-        pytest.skip(f"real model corpus not found at {MODELS}")
-    doc = load(source)
-    apply(doc, Options(shadow_offset="ao", outline_width="curvature", width_range=(0.0, 1.0)))
-    baked = tmp_path / "files" / "model.glb"
-    baked.parent.mkdir()
-    doc.save(baked)
-
+def previewer_pictures(renderer, paths: dict) -> tuple[dict, dict]:
+    """({label: the previewer's picture of paths[label]}, the camera as the page's view) with the head's settings."""
     pictures = {}
-    for label, path in (("masks", baked), ("plain", source)):
+    for label, path in paths.items():
         scene = renderer.upload(draw_items(load(path)).items)
         try:
             camera = orbit_camera(scene.center, scene.radius, 30.0, 20.0, None, SIZE[0] / SIZE[1], 35.0)
@@ -48,22 +39,45 @@ def test_three_module_draws_the_masks_like_the_previewer(renderer, tmp_path):
             pictures[label] = renderer.render(scene, camera, options)[..., :3]
         finally:
             scene.release()
-
     view = {"eye": list(camera.eye), "target": list(camera.target), "fov": camera.fov_y,
             "near": camera.near, "far": camera.far}
-    pages = ROOT / "tests" / "three_pages"
+    return pictures, view
+
+
+def three_picture(model, view: dict, shots) -> tuple[np.ndarray, dict]:
+    """(the module's picture of ``model``, a file named model.glb, with the same settings; what T.load said)."""
     mounts = {"/three/": browser.THREE_DIR, "/toonprep/": ROOT / "shaders" / "engines" / "three",
-              "/m/": baked.parent}
+              "/m/": model.parent}
     options = {"look": "toon", "toon": {"bands": 3, "ambient": 0.12}, "width": 4, "units": "pixels", "view": view}
     actions = [{"wait": "window.ready === true"},
-               {"eval": f"T.load('/m/model.glb', {json.dumps(options)})"},
+               {"eval": f"T.load('/m/{model.name}', {json.dumps(options)})", "name": "loaded"},
                {"eval": f"(T.frame({json.dumps(view)}), T.render())"},
                {"screenshot": "three.png", "selector": "#view"}]
-    with browser.serve(pages, mounts=mounts) as base:
-        result = browser.run(f"{base}index.html?w={SIZE[0]}&h={SIZE[1]}", actions, out_dir=tmp_path / "shots",
-                             viewport=SIZE)
+    with browser.serve(ROOT / "tests" / "three_pages", mounts=mounts) as base:
+        result = browser.run(f"{base}index.html?w={SIZE[0]}&h={SIZE[1]}", actions, out_dir=shots, viewport=SIZE)
     assert result.console_errors == []
-    three = browser.load_png(result.screenshots["three.png"])
+    return browser.load_png(result.screenshots["three.png"]), result.results["loaded"]
+
+
+def masked_head():
+    """(the LeePerrySmith head's path, the head with an AO offset and a curvature width baked)."""
+    browser.require()
+    source = MODELS / "LeePerrySmith.glb"
+    if not source.is_file():
+        pytest.skip(f"real model corpus not found at {MODELS}")
+    doc = load(source)
+    apply(doc, Options(shadow_offset="ao", outline_width="curvature", width_range=(0.0, 1.0)))
+    return source, doc
+
+
+def test_three_module_draws_the_masks_like_the_previewer(renderer, tmp_path):
+    source, doc = masked_head()
+    baked = tmp_path / "files" / "model.glb"
+    baked.parent.mkdir()
+    doc.save(baked)
+
+    pictures, view = previewer_pictures(renderer, {"masks": baked, "plain": source})
+    three, _ = three_picture(baked, view, tmp_path / "shots")
     same = differing(three, pictures["masks"])
     without = differing(three, pictures["plain"])
     masks_effect = differing(pictures["masks"], pictures["plain"])
@@ -88,12 +102,7 @@ def test_three_module_reads_a_set_both_bakes_share_like_the_previewer(renderer, 
     (offset shading, width from the mask) differs several times more."""
     from toonprep.steps import bake_outline_normals
 
-    browser.require()
-    source = MODELS / "LeePerrySmith.glb"
-    if not source.is_file():
-        pytest.skip(f"real model corpus not found at {MODELS}")
-    doc = load(source)
-    apply(doc, Options(shadow_offset="ao", outline_width="curvature", width_range=(0.0, 1.0)))
+    source, doc = masked_head()
     masked = tmp_path / "masked.glb"
     doc.save(masked)
     bake_outline_normals.apply(doc, bake_outline_normals.Options(preset="liltoon"))
@@ -101,31 +110,9 @@ def test_three_module_reads_a_set_both_bakes_share_like_the_previewer(renderer, 
     shared.parent.mkdir()
     doc.save(shared)
 
-    pictures = {}
-    for label, path in (("shared", shared), ("masked", masked)):
-        scene = renderer.upload(draw_items(load(path)).items)
-        try:
-            camera = orbit_camera(scene.center, scene.radius, 30.0, 20.0, None, SIZE[0] / SIZE[1], 35.0)
-            options = RenderOptions(size=SIZE, samples=0, bands=3, ambient=0.12, outline_width=4.0,
-                                    outline_width_space="screen", outlines=("hull",))
-            pictures[label] = renderer.render(scene, camera, options)[..., :3]
-        finally:
-            scene.release()
-    view = {"eye": list(camera.eye), "target": list(camera.target), "fov": camera.fov_y,
-            "near": camera.near, "far": camera.far}
-    mounts = {"/three/": browser.THREE_DIR, "/toonprep/": ROOT / "shaders" / "engines" / "three",
-              "/m/": shared.parent}
-    options = {"look": "toon", "toon": {"bands": 3, "ambient": 0.12}, "width": 4, "units": "pixels", "view": view}
-    actions = [{"wait": "window.ready === true"},
-               {"eval": f"T.load('/m/model.glb', {json.dumps(options)})", "name": "loaded"},
-               {"eval": f"(T.frame({json.dumps(view)}), T.render())"},
-               {"screenshot": "three.png", "selector": "#view"}]
-    with browser.serve(ROOT / "tests" / "three_pages", mounts=mounts) as base:
-        result = browser.run(f"{base}index.html?w={SIZE[0]}&h={SIZE[1]}", actions, out_dir=tmp_path / "shots",
-                             viewport=SIZE)
-    assert result.console_errors == []
-    assert [s["channel"] for s in result.results["loaded"]["sources"]] == ["COLOR_0"]
-    three = browser.load_png(result.screenshots["three.png"])
+    pictures, view = previewer_pictures(renderer, {"shared": shared, "masked": masked})
+    three, loaded = three_picture(shared, view, tmp_path / "shots")
+    assert [s["channel"] for s in loaded["sources"]] == ["COLOR_0"]
     same = differing(three, pictures["shared"])
     other = differing(three, pictures["masked"])
     ring = {k: outline_pixels(v) for k, v in (("three", three), *pictures.items())}

@@ -7,7 +7,8 @@ shapes, a smoothed copy, a corpus mesh); edit-normals (unnamed, and named once t
 edits also through the command line (``--overwrite``, ``--as NAME``), which must agree with the API; a replayed
 paint stroke (normal brushes and mask brushes on COLOR and custom channels); bake-masks with a random shadow offset
 and/or outline width, preset or channels, strength and overwrite (few rays), and bake_masks.remove; embed-ramp; the
-steps of examples/pipeline.toml; bake_outline_normals.remove; save as .glb or .gltf, optionally reloading the file. Every
+steps of examples/pipeline.toml; bake_outline_normals.remove; save as .glb or .gltf, optionally reloading the file.
+Every
 action runs through :class:`hunt_sequence.Session`, which checks after each one, with the independent reader of
 :mod:`hunt_oracle`, that nothing toonprep was not asked to write changed (vs the input and vs the state before),
 that refusals change nothing, that re-running a normal step is stable and that saves are self-contained; at the end
@@ -347,8 +348,8 @@ def teardown_module() -> None:
 
     print(f"\ndata-loss hunt: {STATS['examples']} examples, {STATS['actions']} actions "
           f"({STATS['refused']} refused), {len(STATS['models'])} models", file=sys.stderr)
-    print("  " + ", ".join(f"{name} {ok} ok/{refused} refused" for name, (refused, ok) in sorted(STATS["steps"].items())),
-          file=sys.stderr)
+    counts = sorted(STATS["steps"].items())
+    print("  " + ", ".join(f"{name} {ok} ok/{refused} refused" for name, (refused, ok) in counts), file=sys.stderr)
     if not CORPUS and MODEL_PATHS:
         shutil.rmtree(MODEL_PATHS[0].parent, ignore_errors=True)
 

@@ -47,7 +47,8 @@ def differing(a: np.ndarray, b: np.ndarray, step: int = 24) -> float:
 
 def preview_options(variant: dict, tam) -> dict:
     style = {"style": variant["style"], "dither": variant.get("dither", "bayer"),
-             "hatch_tile_pixels": float(variant.get("hatchTilePixels", 256)), "hatch_uv_scale": variant.get("hatchUvScale")}
+             "hatch_tile_pixels": float(variant.get("hatchTilePixels", 256)),
+             "hatch_uv_scale": variant.get("hatchUvScale")}
     if variant["style"] == "hatching":
         style["hatching"] = tam
     return style
@@ -101,8 +102,8 @@ def pictures(renderer, tmp_path_factory):
     refusals = ["{style: 'hatching', tam: null}", "{style: 'dither', dither: 'blue-noise', blueNoise: null}",
                 "{style: 'sketch'}"]
     for k, change in enumerate(refusals):  # one message each, and a refused change changes nothing
-        actions.append({"eval": f"(() => {{ try {{ T.toon({change}); return 'no error'; }} catch (e) {{ return e.message; }} }})()",
-                        "name": f"refused{k}"})
+        attempt = f"(() => {{ try {{ T.toon({change}); return 'no error'; }} catch (e) {{ return e.message; }} }})()"
+        actions.append({"eval": attempt, "name": f"refused{k}"})
     actions += [{"eval": "T.render()"}, {"screenshot": "after-refusals.png", "selector": "#view"}]
     mounts = {"/three/": browser.THREE_DIR, "/toonprep/": ROOT / "shaders" / "engines" / "three", "/m/": files}
     with browser.serve(ROOT / "tests" / "three_pages", mounts=mounts) as base_url:

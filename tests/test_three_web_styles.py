@@ -61,8 +61,9 @@ def test_the_style_inputs_are_the_bake_ramp_tam_and_the_blue_noise_map():
     files = style_files()
     listing = json.loads(files["tam.json"]())
     assert listing["image"] == "tam.png" and len(listing["levels"]) == len(listing["tones"]) > 1
-    from PIL import Image
     import io
+
+    from PIL import Image
 
     atlas = np.asarray(Image.open(io.BytesIO(files["tam.png"]())).convert("L"))
     assert atlas.shape == (listing["height"], listing["width"]) and set(np.unique(atlas)) <= {0, 255}

@@ -30,8 +30,10 @@ holds data (vertex colours, a mask paint painted, bake-outline-normals' outline 
 alpha of bake-outline-normals' COLOR target is a width, which the width mask may take
 (:mod:`toonprep.steps.channel_safety`: the two bakes share a set's alpha, in either order). The set as it
 was before the first bake is kept in ``primitive.extras.toonprep["masks.original.COLOR_N"]`` (the same accessor,
-no copy) and put back by :func:`remove` or when a later bake writes another set (under a later outline bake, :func:`remove`
-puts the alpha back and hands the outline bake the set as it was, so it gives back the input when removed too). What the bake wrote is recorded in
+no copy) and put back by :func:`remove` or when a later bake writes another set (under a later outline bake,
+:func:`remove` puts the alpha back and hands the outline bake the set as it was, so it gives back the input when
+removed too; :func:`take_back` keeps the width when the outline bake is removed first). What the bake wrote is
+recorded in
 ``primitive.extras.toonprep.masks`` = ``{"channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a",
 "accessor": k}`` (k: the set's values as baked: the set's own accessor, or a copy where vertices painted since keep
 their paint); a mask an earlier bake wrote and this one does not stays recorded. The previewer reads it.
@@ -55,7 +57,6 @@ from toonprep.geometry.encodings import quantize_unorm
 from toonprep.geometry.normals import vertex_normals
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive
-
 from toonprep.steps.channel_safety import (
     MASKS_RECORD,
     describe_data,
