@@ -265,8 +265,8 @@ def test_a_malformed_material_is_one_line_in_the_renderer(factor, tmp_path, caps
 
 def test_a_texture_without_its_image_and_odd_morph_weights_in_the_renderer(models_dir, tmp_path, capsys, renderer):
     """Found by the fuzzer: a texture naming an image that does not exist (IndexError), morph weights that are not
-    a list (TypeError) and a morph target POSITION that is not VEC3 (a broadcast error in the bake) stopped with an
-    internal error. Each is now one error line: the first and last from the reader's structural checks."""
+    a list (TypeError), a morph target POSITION that is not VEC3 or has fewer rows than the vertices (broadcast
+    errors in the bake) stopped with an internal error. Each is now one error line."""
     gltf, binary = container.parse_glb((models_dir / "BoxTextured.glb").read_bytes())
     gltf["textures"][0]["source"] = 4
     source = tmp_path / "no_image.glb"
@@ -282,6 +282,13 @@ def test_a_texture_without_its_image_and_odd_morph_weights_in_the_renderer(model
     assert main(["bake-outline-normals", str(source), "-o", str(tmp_path / "b.glb")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "morph target 0 POSITION must be VEC3" in err[0], err
+    gltf, binary = container.parse_glb((models_dir / "AnimatedMorphCube.glb").read_bytes())
+    target = gltf["meshes"][0]["primitives"][0]["targets"][0]["POSITION"]
+    gltf["accessors"][target]["count"] = 7  # fewer deltas than vertices (a broadcast error in the bake)
+    source.write_bytes(container.build_glb(gltf, binary))
+    assert main(["bake-outline-normals", str(source), "-o", str(tmp_path / "b.glb")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "morph target 0 POSITION has 7 values for 24 vertices" in err[0], err
     gltf, binary = container.parse_glb((models_dir / "AnimatedMorphCube.glb").read_bytes())
     gltf["meshes"][0]["weights"] = 4
     source = tmp_path / "weights.glb"

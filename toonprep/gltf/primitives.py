@@ -120,7 +120,13 @@ class Primitive:
     def target_attribute(self, target: int, name: str) -> np.ndarray | None:
         """Morph target ``target``'s displacement for ``name`` (float32), or ``None`` when absent."""
         index = self.json.get("targets", [])[target].get(name)
-        return None if index is None else self.doc.read_accessor(index).astype(np.float32, copy=False)
+        if index is None:
+            return None
+        values = self.doc.read_accessor(index)
+        if values.shape[0] != self.vertex_count:
+            raise ToonprepError(f"{self.label}: morph target {target} {name} has {values.shape[0]} values for "
+                                f"{self.vertex_count} vertices")
+        return values.astype(np.float32, copy=False)
 
     # -------------------------------------------------------------------------------------------- writing
     def set_attribute(self, name: str, values: np.ndarray, **encoding: Any) -> int:
