@@ -107,6 +107,7 @@ def _face_normals(points, tri):
 
 @njit(cache=True)
 def _face_normals_kernel(points, tri, out):
+    """:func:`_face_normals`' loop: fills ``out`` (zeros) where a triangle is not degenerate."""
     for t in range(tri.shape[0]):
         nx, ny, nz, length = _triangle_cross(points, tri, t)
         if length > 0.0:
