@@ -134,8 +134,10 @@ def _skip_blas_probe() -> None:
     release), nothing is changed."""
     if "numba.np.arraymath" in sys.modules:
         return
-    from numba.np import linalg
-
+    try:
+        from numba.np import linalg
+    except ImportError:
+        return
     probe = getattr(linalg, "ensure_blas", None)
     if probe is None:
         return
