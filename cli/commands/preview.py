@@ -64,18 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          help="--ramp FILE: factor applied to the lookup (2 for a TF2-style lightwarp; default 1)")
     shading.add_argument("--spec", action="store_true", help="hard specular step(0.5, pow(N.H, 48))")
     shading.add_argument("--rim", action="store_true", help="Fresnel rim smoothstep(0.55, 1, 1 - N.V)")
-    shading.add_argument("--style", choices=("toon", "hatching", "dither"), default="toon",
-                         help="toon (bands), hatching (a tonal art map read by the shade) or dither (1-bit)")
-    shading.add_argument("--dither", choices=("bayer", "blue-noise"), default="bayer",
-                         help="--style dither: threshold map, ordered 8x8 Bayer or 64x64 blue noise (default bayer)")
-    shading.add_argument("--tam", type=Path, metavar="TAM.json",
-                         help="--style hatching: the listing bake-ramp --hatching wrote (default: its default TAM)")
-    shading.add_argument("--hatch-scale", type=float, default=256.0, metavar="PX",
-                         help="--style hatching: screen pixels one TAM tile spans (default 256)")
-    shading.add_argument("--hatch-uv", type=float, metavar="TILES",
-                         help="--style hatching: map the TAM by the mesh's TEXCOORD, TILES per UV unit")
-    shading.add_argument("--ink-color", default="#120e17", metavar="COLOUR", help="hatching/dither ink (#120e17)")
-    shading.add_argument("--paper-color", default="#ffffff", metavar="COLOUR", help="dither paper (#ffffff)")
+    add_style_arguments(shading)
 
     outline = parser.add_argument_group("outlines")
     outline.add_argument("--outline", default="hull", metavar="MODES",
@@ -109,6 +98,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="draw normals as short lines: outline (what the hull follows; the default) or normal")
     output.add_argument("--normals-length", type=float, metavar="L",
                         help="line length in world units (default 5%% of the model's bounding radius)")
+
+
+def add_style_arguments(group: argparse._ArgumentGroup, cycle_key: str | None = None) -> None:
+    """The style options (--style and what hatching and dither read), shared by preview and the view window;
+    ``cycle_key`` names the window's key that cycles the style."""
+    cycles = f"; {cycle_key} cycles them" if cycle_key else ""
+    group.add_argument("--style", choices=("toon", "hatching", "dither"), default="toon",
+                       help=f"toon (bands), hatching (a tonal art map read by the shade) or dither (1-bit){cycles}")
+    group.add_argument("--dither", choices=("bayer", "blue-noise"), default="bayer",
+                       help="--style dither: threshold map, ordered 8x8 Bayer or 64x64 blue noise (default bayer)")
+    group.add_argument("--tam", type=Path, metavar="TAM.json",
+                       help="--style hatching: the listing bake-ramp --hatching wrote (default: its default TAM)")
+    group.add_argument("--hatch-scale", type=float, default=256.0, metavar="PX",
+                       help="--style hatching: screen pixels one TAM tile spans (default 256)")
+    group.add_argument("--hatch-uv", type=float, metavar="TILES",
+                       help="--style hatching: map the TAM by the mesh's TEXCOORD, TILES per UV unit")
+    group.add_argument("--ink-color", default="#120e17", metavar="COLOUR", help="hatching/dither ink (#120e17)")
+    group.add_argument("--paper-color", default="#ffffff", metavar="COLOUR", help="dither paper (#ffffff)")
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -48,6 +48,8 @@ _WEB_ONLY = ("no_open", "port", "export", "three")
 
 def add_desktop_arguments(parser: argparse.ArgumentParser) -> None:
     """The desktop window's starting settings (preview's option names and defaults) and --watch."""
+    from .preview import add_style_arguments
+
     window = parser.add_argument_group("desktop window (without --web): starting settings, as toonprep preview's")
     window.add_argument("--size", default="1024x768", metavar="WxH", help="window size (default 1024x768)")
     window.add_argument("--camera", default="30,20", metavar="AZ,EL[,DIST]", help="start view (default 30,20)")
@@ -65,18 +67,7 @@ def add_desktop_arguments(parser: argparse.ArgumentParser) -> None:
     window.add_argument("--background", default="#ffffff", metavar="COLOUR", help="background (default #ffffff)")
     window.add_argument("--ramp", metavar="FILE|embedded", help="ramp PNG for every material, or 'embedded'")
     window.add_argument("--samples", default="auto", metavar="N|auto", help="MSAA samples of a still frame (auto)")
-    window.add_argument("--style", choices=("toon", "hatching", "dither"), default="toon",
-                        help="toon (bands), hatching (a tonal art map) or dither (1-bit); f cycles them")
-    window.add_argument("--dither", choices=("bayer", "blue-noise"), default="bayer",
-                        help="dither threshold map: ordered 8x8 Bayer or 64x64 blue noise (default bayer)")
-    window.add_argument("--tam", type=Path, metavar="TAM.json",
-                        help="--style hatching: the listing bake-ramp --hatching wrote (default: its default TAM)")
-    window.add_argument("--hatch-scale", type=float, default=256.0, metavar="PX",
-                        help="hatching: screen pixels one TAM tile spans (default 256)")
-    window.add_argument("--hatch-uv", type=float, metavar="TILES",
-                        help="hatching: map the TAM by the mesh's TEXCOORD, TILES per UV unit")
-    window.add_argument("--ink-color", default="#120e17", metavar="COLOUR", help="hatching/dither ink (#120e17)")
-    window.add_argument("--paper-color", default="#ffffff", metavar="COLOUR", help="dither paper (#ffffff)")
+    add_style_arguments(window, cycle_key="f")
     window.add_argument("--watch", action="store_true",
                         help="reload a model when its file changes on disk (the camera stays)")
     window.add_argument("--screenshot-dir", type=Path, metavar="DIR",
