@@ -584,3 +584,63 @@ def test_a_paint_window_that_cannot_save_on_close_says_so_and_keeps_the_strokes(
     assert code == 2 and len(lines) == 1 and lines[0].startswith("toonprep: error: "), err
     assert "is a folder" in lines[0] and "--recover" in lines[0]
     assert not out.exists() and record.is_dir() and recovery.exists()
+
+
+# ------------------------------------------------------------------------------------------------ no hard links
+@pytest.fixture
+def no_hard_links(monkeypatch):
+    """A file system without hard links (exFAT/FAT, some SMB mounts): ``link`` fails with EPERM, as there."""
+    def refuse(*_args, **_kwargs):
+        raise OSError(errno.EPERM, os.strerror(errno.EPERM))
+
+    monkeypatch.setattr(os, "link", refuse)
+
+
+NO_LINK_SETS = [case for case in SETS if not case[2]] + [
+    ("bake-outline-normals-in-place-gltf", ["bake-outline-normals", "{OUT}/MorphPrimitivesTest.gltf", "--in-place"],
+     False),
+]
+
+
+@pytest.mark.parametrize(("command", "template", "gl"), NO_LINK_SETS, ids=[c[0] for c in NO_LINK_SETS])
+def test_without_hard_links_a_failed_rename_at_any_file_keeps_every_old_file(command, template, gl, no_hard_links,
+                                                                              inputs, tmp_path, capsys, request):
+    """Where no hard link can be made, the old bytes are backed up by copy: a rename fault at any file of a set puts
+    back every file replaced before it (before, such a file was deleted: old and new bytes gone)."""
+    out = tmp_path / "out"
+    if "in-place" in command:  # --in-place on a .gltf: its own external files and the .gltf are the set
+        models_dir = request.getfixturevalue("models_dir")
+        out.mkdir()
+        for name in ("MorphPrimitivesTest.gltf", "MorphPrimitivesTest.bin", "uv_texture.jpg"):
+            shutil.copyfile(models_dir / "MorphPrimitivesTest" / name, out / name)
+        assert main(_argv(["build-adjacency", "{OUT}/MorphPrimitivesTest.gltf", "--in-place", "-q"], inputs, out)) == 0
+        capsys.readouterr()
+        before = _snapshot(out)
+    else:
+        before = _previous_run(template, inputs, out, capsys)
+    reached = 0
+    for k in range(len(before)):
+        with _fault_at("rename", k, out, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))) as calls:
+            status, text, err = _toonprep(_argv(template, inputs, out), capsys)
+        if calls["n"] <= k:
+            break  # fewer renames than files: every one was faulted
+        reached += 1
+        _assert_refused(status, text, err, out, os.strerror(errno.ENOSPC), command)
+        assert _snapshot(out) == before, (k, sorted(_snapshot(out)))  # every file, bit for bit, and no .old left
+    assert reached >= 2, reached  # a set: a fault after an earlier rename was tried
+    status, _, err = _toonprep(_argv(template, inputs, out), capsys)
+    assert status == 0, err
+
+
+def test_without_hard_links_a_backup_that_cannot_be_copied_changes_nothing(no_hard_links, tmp_path):
+    """The copy-backup itself hits a real fault (RLIMIT_FSIZE below the old file, above the new ones): refused
+    before that target changes; every earlier rename undone, nothing left behind."""
+    from toonprep.gltf.atomic import write_files_atomic
+
+    small, large = tmp_path / "small.bin", tmp_path / "large.bin"
+    small.write_bytes(b"old small")
+    large.write_bytes(b"L" * 65536)
+    before = _snapshot(tmp_path)
+    with file_size_limit(4096), pytest.raises(ToonprepError, match=f"{str(large)!r}: {os.strerror(errno.EFBIG)}"):
+        write_files_atomic({small: b"new small", large: b"new large"})
+    assert _snapshot(tmp_path) == before

@@ -9,7 +9,11 @@ Contract: the files are either all in place with their new bytes, or none is cha
    seconds after a write is left to the file system (ext4, by default, flushes a file renamed over another first).
 2. Only then are the temporary files renamed onto their targets, in the order given (give the file that references
    the others last: a reader never sees a .gltf whose .bin is not there yet). With several files, an existing target
-   is first hard-linked to a backup name, so that if a later rename fails the earlier ones are undone.
+   is first kept under a backup name (``.<name>.<random>.old``), so that if a later rename fails the earlier ones
+   are undone: a hard link, or where the file system has none (exFAT/FAT, some SMB mounts) a copy of its bytes. A
+   backup that cannot be made (no space for the copy) is a fault like any other, found before that target changes.
+   A target that existed before the call is never deleted: undo puts its backup back; only files this call created
+   are removed.
 3. On any failure (also Ctrl+C: ``KeyboardInterrupt``) every temporary file, backup and folder this call created is
    removed, and a fault becomes one :class:`~toonprep.errors.ToonprepError` naming the path and the reason
    (``cannot write 'out/a.glb': No space left on device``).
@@ -22,8 +26,10 @@ them all to one call, merged with :func:`merge_outputs`, which refuses one file 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import secrets
+import shutil
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -64,6 +70,7 @@ def write_files_atomic(files: Mapping[Path, bytes]) -> None:
     temps: dict[Path, str] = {}
     backups: dict[Path, str] = {}
     replaced: list[Path] = []
+    fresh: set[Path] = set()  # targets that did not exist before this call: the only ones undo may delete
     current = targets[0] if targets else Path()
     try:
         for target, data in zip(targets, files.values(), strict=True):
@@ -72,19 +79,20 @@ def write_files_atomic(files: Mapping[Path, bytes]) -> None:
             temps[target] = _write_temp(target, data)
         for target in targets:
             current = target
-            backup = _backup(target) if len(targets) > 1 and target.exists() else None
-            if backup is not None:
-                backups[target] = backup
+            if not target.exists():
+                fresh.add(target)
+            elif len(targets) > 1:
+                backups[target] = _backup(target)
             os.replace(temps[target], target)
             del temps[target]
             replaced.append(target)
     except OSError as err:
-        _undo(replaced, backups)
+        _undo(replaced, backups, fresh)
         _remove([*temps.values(), *backups.values()], created)
         reason = err.strerror or str(err)
         raise ToonprepError(f"cannot write {str(current)!r}: {reason}") from None
     except BaseException:
-        _undo(replaced, backups)
+        _undo(replaced, backups, fresh)
         _remove([*temps.values(), *backups.values()], created)
         raise
     _remove(backups.values(), [])
@@ -132,12 +140,9 @@ def _write_temp(target: Path, data: bytes) -> str:
     return temp
 
 
-def _backup(target: Path) -> str | None:
-    """A hard link to the current ``target`` under a new name (its old bytes, should a later rename fail).
-
-    ``None`` where the file system refuses hard links: that file then cannot be put back (the renames themselves
-    are each atomic, so it holds its complete new bytes).
-    """
+def _backup(target: Path) -> str:
+    """The current ``target`` under a new name beside it (its old bytes, should a later rename fail): a hard link,
+    or a copy where the file system refuses hard links. Raises ``OSError`` where neither can be made."""
     for _ in range(100):
         name = str(target.parent / f".{target.name}.{secrets.token_hex(4)}.old")
         try:
@@ -146,17 +151,32 @@ def _backup(target: Path) -> str | None:
         except FileExistsError:
             continue
         except OSError:
-            return None
-    return None
+            return _copy_backup(target)
+    raise FileExistsError(errno.EEXIST, f"no free backup name for {target.name}")
 
 
-def _undo(replaced: list[Path], backups: dict[Path, str]) -> None:
-    """Put back what the renames so far replaced: the backed-up old file, or no file where there was none."""
+def _copy_backup(target: Path) -> str:
+    """A copy of ``target``'s bytes (and mode) in a new file beside it; nothing is left where the copy fails."""
+    handle, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream, open(target, "rb") as source:
+            shutil.copyfileobj(source, stream, 1 << 20)
+        shutil.copymode(target, name)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        raise
+    return name
+
+
+def _undo(replaced: list[Path], backups: dict[Path, str], fresh: set[Path]) -> None:
+    """Put back what the renames so far replaced: the backed-up old file, or no file where there was none. A target
+    that existed before is never deleted (every such target of a set has a backup; a lone file has no undo)."""
     for target in reversed(replaced):
         with contextlib.suppress(OSError):
             if target in backups:
                 os.replace(backups.pop(target), target)
-            else:
+            elif target in fresh:
                 os.unlink(target)
 
 
