@@ -283,3 +283,55 @@ def test_remeshed_proxy_is_the_clean_one_that_keeps_the_forms(head, tmp_path, re
     assert form["remeshed"]["nose"] <= 0.6 * form["ellipsoid"]["nose"], form
     assert form["remeshed"]["cheeks"] <= 0.4 * form["ellipsoid"]["cheeks"], form
     assert form["smoothed"]["face"] < form["remeshed"]["face"] < form["ellipsoid"]["face"], form
+
+
+def test_one_proxy_per_mesh_from_all_its_primitives(models_dir, tmp_path, capsys):
+    """alien.glb: 6 meshes of 3 material pieces each, some of 2 triangles (per primitive, the remeshed proxy
+    refused the whole file). One closed proxy per mesh, made from all its pieces, so each piece's vertices lie on
+    it and every piece is shaded from it; the output and the proxy file pass the Khronos validator."""
+    import json
+
+    from toonprep.geometry.transfer import MeshProxy
+
+    source, out, saved = models_dir / "alien.glb", tmp_path / "out.glb", tmp_path / "proxy.glb"
+    assert main(["transfer-normals", str(source), "-o", str(out), "--proxy", "remeshed", "--save-proxy",
+                 str(saved), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err
+    rows = json.loads(captured.out)["primitives"]
+    assert len(rows) == 18 and all(row["changed"] > 0 and "skipped" not in row for row in rows)
+    before, proxies = load(source), load(saved).primitives()
+    assert len(proxies) == len(before.json["meshes"]) == 6
+    for proxy, mesh_index in zip(proxies, range(6), strict=True):
+        assert border_edges(proxy.triangles) == 0
+        mesh = MeshProxy.build(proxy.positions, proxy.triangles, proxy.normals)
+        pieces = [p for p in before.primitives() if p.mesh_index == mesh_index]
+        assert len(pieces) == 3
+        size = np.ptp(np.concatenate([p.positions for p in pieces]), axis=0).max()
+        for piece in pieces:  # Loop subdivision rounds the boxes off: up to 0.22 of the mesh's size inside a
+            # corner; a proxy of the biggest piece alone is up to 0.53 away from the other pieces
+            _, _, distance = mesh.closest(piece.positions.astype(np.float64))
+            assert distance.max() < 0.25 * size, (piece.label, distance.max() / size)
+    reports = validator.validate_many([saved, out, source])
+    assert validator.problems(reports[saved]) == {}
+    assert validator.new_issues(reports[source], reports[out]) == []
+
+
+def test_a_mesh_too_small_for_a_proxy_keeps_its_normals_with_a_warning(models_dir, tmp_path, capsys):
+    """Only the 2-triangle piece of alien's head selected: no proxy can be made of it. The file is still written,
+    that piece keeps its normals (bit for bit), its report row says why, and one warning names it."""
+    import json
+
+    source, out = models_dir / "alien.glb", tmp_path / "out.glb"
+    assert main(["transfer-normals", str(source), "-o", str(out), "--proxy", "remeshed", "--mesh", "Mesh head",
+                 "--primitive", "1", "--json"]) == 0
+    captured = capsys.readouterr()
+    warning = [line for line in captured.err.splitlines() if line.startswith("toonprep: warning: ")]
+    assert len(warning) == 1 and "mesh 3 'Mesh head' primitive 1 (2 selected triangles in the mesh)" in warning[0]
+    (row,) = json.loads(captured.out)["primitives"]
+    assert row["changed"] == 0 and row["beyond_max_distance"] == 0 and row["skipped"].startswith("2 selected")
+    piece = next(p for p in load(out).primitives() if p.label == "mesh 3 'Mesh head' primitive 1")
+    original = next(p for p in load(source).primitives() if p.label == piece.label)
+    assert piece.normals.tobytes() == original.normals.tobytes()
+    reports = validator.validate_many([out, source])
+    assert validator.new_issues(reports[source], reports[out]) == []

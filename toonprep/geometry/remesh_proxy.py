@@ -46,6 +46,7 @@ DEFAULT_FACES = 500
 SMOOTHING_STEPS = 0
 SUBDIVISIONS = 2
 CLUSTER_ABOVE = 32  # inputs of more than CLUSTER_ABOVE·FACES triangles are vertex-clustered before the decimation
+MIN_TRIANGLES = 4  # the fewest distinct triangles (after the weld) a proxy is built from: a closed shell's minimum
 SLIVER = 0.02  # pieces with fewer triangles than this fraction of the largest piece's are dropped
 
 
@@ -80,7 +81,8 @@ def remeshed_proxy(positions: np.ndarray, triangles: np.ndarray, faces: int = DE
     require(int(faces) >= 20, f"a remeshed proxy needs at least 20 faces, got {faces}")
     require(int(smoothing_steps) >= 0 and int(subdivisions) >= 0, "smoothing steps and subdivisions must be >= 0")
     points, tris = weld_part(positions, triangles, groups)
-    require(len(tris) >= 4, "the remeshed proxy needs at least 4 selected triangles")
+    require(len(tris) >= MIN_TRIANGLES, f"the remeshed proxy needs at least {MIN_TRIANGLES} distinct triangles, "
+                                        f"got {len(tris)}")
     ml = _pymeshlab()
     ms = ml.MeshSet()
     ms.add_mesh(ml.Mesh(vertex_matrix=points, face_matrix=tris.astype(np.int32)))

@@ -14,9 +14,12 @@ face instead of following every bump. Proxies (``Options.proxy``):
 * ``mesh:PROXY.glb[#node]``: the triangles of a glTF file (every mesh of its default scene, or of node ``node``
   (name or index) and its children), with its NORMAL (or angle-weighted normals when it has none).
 * ``smoothed[:ITER]``: a Taubin-smoothed copy (ITER iterations, default 50) of each primitive's selected triangles.
-* ``remeshed[:FACES]``: a closed, smooth stand-in of each primitive's selected triangles and falloff ring, holes
+* ``remeshed[:FACES]``: a closed, smooth stand-in of each mesh's selected triangles and falloff ring, holes
   closed, decimated to FACES triangles (default 500) and Loop-subdivided (:mod:`toonprep.geometry.remesh_proxy`;
-  needs pymeshlab).
+  needs pymeshlab). One proxy per mesh, built from the selected part of all its primitives together (welded where
+  they share positions), so a head split into material pieces gets one stand-in of the head. A mesh whose
+  selection has fewer than :data:`~toonprep.geometry.remesh_proxy.MIN_TRIANGLES` distinct triangles gets none: its
+  primitives keep their normals (report rows ``"skipped"``) and one warning names them.
   :func:`proxy_meshes` gives the derived proxies' triangles (``transfer-normals --save-proxy``).
 
 Mappings (Blender's names): ``nearest-interpolated`` (closest point of the proxy, normal interpolated),
@@ -47,7 +50,7 @@ import numpy as np
 from toonprep.errors import require
 from toonprep.geometry import proxies
 from toonprep.geometry.normals import outline_normals, vertex_normals
-from toonprep.geometry.remesh_proxy import DEFAULT_FACES, remeshed_proxy
+from toonprep.geometry.remesh_proxy import DEFAULT_FACES, MIN_TRIANGLES, remeshed_proxy, weld_part
 from toonprep.geometry.transfer import MeshProxy, smoothed_proxy, transfer
 from toonprep.gltf import Document, mesh_instances
 from toonprep.steps.normal_layers import unit_rows
@@ -98,17 +101,23 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     proxy_for, described = _proxy(options, targets)
     method = MAPPINGS[options.mapping]
     max_distance = math.inf if options.max_distance is None else float(options.max_distance)
-    proposals = []
-    for target in targets:
+    proposals, skipped = [], {}
+    for i, target in enumerate(targets):
         active = target.weight > 0.0
         normals = target.normals.copy()
         found = np.zeros(len(normals), dtype=bool)
         if active.any():
             proxy = proxy_for(target)
-            normals[active], found[active] = transfer(proxy, method, target.points[active], target.normals[active],
-                                                      max_distance)
+            if isinstance(proxy, str):  # no proxy for this target: it keeps its normals
+                skipped[i] = proxy
+            else:
+                normals[active], found[active] = transfer(proxy, method, target.points[active],
+                                                          target.normals[active], max_distance)
         proposals.append((normals, found))
     rows = finish(doc, NAME, targets, proposals, options, dataclasses.asdict(options))
+    for i, reason in skipped.items():
+        rows[i]["beyond_max_distance"] = 0
+        rows[i]["skipped"] = reason
     return summary(rows, proxy=described, id=options.id)
 
 
@@ -123,7 +132,7 @@ def _proxy(options: Options, targets: list[Target]) -> tuple[Callable[[Target], 
         return (lambda target: _smoothed(target, iterations)), {"type": "smoothed", "iterations": iterations}
     if spec == "remeshed" or spec.startswith("remeshed:"):
         faces = _remeshed_faces(spec)
-        return (lambda target: _remeshed(target, faces)), {"type": "remeshed", "faces": faces}
+        return _remeshed_per_mesh(targets, faces), {"type": "remeshed", "faces": faces}
     require(spec in SHAPES, f"unknown proxy {spec!r}: use {', '.join(SHAPES)}, mesh:FILE[#node], smoothed[:ITER] "
                             "or remeshed[:FACES]")
     require(options.mapping != "nearest-vertex", "the nearest-vertex mapping needs a mesh or smoothed proxy")
@@ -147,27 +156,65 @@ def _remeshed_faces(spec: str) -> int:
     return int(match.group(1)) if match.group(1) else DEFAULT_FACES
 
 
-def _remeshed(target: Target, faces: int) -> MeshProxy:
-    """The closed, smooth remeshed stand-in of the target's triangles with a corner of weight > 0: the selection and
-    its falloff ring, so every vertex the transfer moves lies on (not beyond) the part the proxy was made from."""
-    prim = target.primitive
-    keep = (target.weight > 0.0)[prim.triangles].any(axis=1)
-    require(keep.any(), f"{prim.label}: no selected triangle to build the remeshed proxy from")
-    points, triangles = remeshed_proxy(target.points, prim.triangles[keep], faces, groups=target.groups)
+def _remeshed_per_mesh(targets: list[Target], faces: int) -> Callable[[Target], MeshProxy | str]:
+    """For a target: the remeshed proxy of its mesh (:func:`_remeshed`, built once per mesh from all of its
+    targets), or, where the mesh's selection is too small for one, the reason (a string). One warning names every
+    primitive so left alone, with its mesh's triangle count."""
+    by_mesh: dict[int, list[Target]] = {}
+    for target in targets:
+        by_mesh.setdefault(target.primitive.mesh_index, []).append(target)
+    built: dict[int, MeshProxy | str] = {}
+    for mesh, members in by_mesh.items():
+        if any((t.weight > 0.0).any() for t in members):
+            built[mesh] = _remeshed(members, faces)
+    small = [(t.primitive.label, built[m]) for m, members in by_mesh.items() if isinstance(built.get(m), str)
+             for t in members if (t.weight > 0.0).any()]
+    if small:
+        warnings.warn(f"the remeshed proxy needs at least {MIN_TRIANGLES} distinct selected triangles per mesh; "
+                      f"these primitives keep their normals: {'; '.join(f'{l} ({r})' for l, r in small)}")
+    return lambda target: built[target.primitive.mesh_index]
+
+
+def _remeshed(members: list[Target], faces: int) -> MeshProxy | str:
+    """The closed, smooth remeshed stand-in of one mesh: the triangles with a corner of weight > 0 of all its
+    primitives (``members``) together, so every vertex the transfer moves lies on (not beyond) the part the proxy
+    was made from, and the material pieces of a head make one head. Primitives of one mesh share the working space;
+    vertices at the same position are welded across them. Too few triangles: ``"N selected triangles"``."""
+    points, triangles, offset = [], [], 0
+    for target in members:
+        tris = target.primitive.triangles
+        points.append(target.points)
+        triangles.append(tris[(target.weight > 0.0)[tris].any(axis=1)] + offset)
+        offset += len(target.points)
+    points, triangles = weld_part(np.concatenate(points), np.concatenate(triangles))
+    if len(triangles) < MIN_TRIANGLES:
+        return f"{len(triangles)} selected triangle{'s' if len(triangles) != 1 else ''} in the mesh"
+    points, triangles = remeshed_proxy(points, triangles, faces)
     return MeshProxy.build(points, triangles, vertex_normals(points, triangles).astype(np.float64))
 
 
 def proxy_meshes(doc: Document, options: Options) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """``[(primitive label, positions (k,3), triangles (t,3))]``: the proxy :func:`apply` would use for each
-    selected primitive, in the proxy space; one entry for a ``mesh:`` proxy. Analytic shapes are refused."""
+    """``[(label, positions (k,3), triangles (t,3))]``: the proxy :func:`apply` would use for each selected
+    primitive (smoothed; the label is the primitive's) or mesh (remeshed: one per mesh that got one, labelled
+    ``mesh N 'name'``), in the proxy space; one entry for a ``mesh:`` proxy. Analytic shapes are refused."""
     require(options.proxy.split(":")[0] not in SHAPES, "--save-proxy needs a mesh, smoothed or remeshed proxy")
     targets = [t for t in prepare(doc, NAME, options, options.proxy_transform) if (t.weight > 0.0).any()]
     proxy_for, _ = _proxy(options, targets)
     if options.proxy.startswith("mesh:"):
         mesh = proxy_for(targets[0]) if targets else _mesh_proxy(options.proxy[5:], options.proxy_transform)
         return [("mesh", mesh.positions, mesh.triangles)]
-    built = [(t.primitive.label, proxy_for(t)) for t in targets]
-    return [(label, mesh.positions, mesh.triangles) for label, mesh in built]
+    if options.proxy.startswith("remeshed"):
+        one = {t.primitive.mesh_index: t for t in targets}  # one target per mesh: they share its proxy
+        built = [(_mesh_label(t), proxy_for(t)) for t in one.values()]
+    else:
+        built = [(t.primitive.label, proxy_for(t)) for t in targets]
+    return [(label, mesh.positions, mesh.triangles) for label, mesh in built if not isinstance(mesh, str)]
+
+
+def _mesh_label(target: Target) -> str:
+    """``mesh N 'name'``: the target's mesh, as primitive labels begin."""
+    name = target.primitive.mesh.get("name")
+    return f"mesh {target.primitive.mesh_index}" + (f" {name!r}" if name else "")
 
 
 def _smoothed(target: Target, iterations: int) -> MeshProxy:
