@@ -335,3 +335,30 @@ def test_a_mesh_too_small_for_a_proxy_keeps_its_normals_with_a_warning(models_di
     assert piece.normals.tobytes() == original.normals.tobytes()
     reports = validator.validate_many([out, source])
     assert validator.new_issues(reports[source], reports[out]) == []
+
+
+def test_skipped_meshes_with_save_proxy(models_dir, tmp_path, capsys):
+    """``--primitive 1`` on alien: primitive 1 of each of the 6 meshes; the head's has 2 triangles. The 5 others get
+    a proxy each and are saved, the warning comes once (not again for --save-proxy); with only the head's piece
+    selected there is no proxy to save: one error line, nothing written."""
+    source, out, saved = models_dir / "alien.glb", tmp_path / "out.glb", tmp_path / "proxy.glb"
+    assert main(["transfer-normals", str(source), "-o", str(out), "--proxy", "remeshed", "--primitive", "1",
+                 "--save-proxy", str(saved)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("toonprep: warning: ") == 1 and "mesh 3 'Mesh head' primitive 1 (2 selected" in err, err
+    proxies = load(saved).primitives()
+    assert len(proxies) == 5 and all(border_edges(p.triangles) == 0 for p in proxies)
+    assert sorted(load(saved).json["meshes"][p.mesh_index]["name"] for p in proxies) == sorted(
+        f"proxy mesh {i} {name!r}" for i, name in enumerate(["Mesh armLeft", "Mesh armRight", "Mesh body",
+                                                               "Mesh head", "Mesh legLeft", "Mesh legRight"])
+        if i != 3)
+    reports = validator.validate_many([saved, out, source])
+    assert validator.problems(reports[saved]) == {}
+    assert validator.new_issues(reports[source], reports[out]) == []
+    nothing = tmp_path / "none"
+    nothing.mkdir()
+    assert main(["transfer-normals", str(source), "-o", str(nothing / "out.glb"), "--proxy", "remeshed", "--mesh",
+                 "Mesh head", "--primitive", "1", "--save-proxy", str(nothing / "proxy.glb")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("toonprep: error: no selected mesh has enough triangles") and err.count("\n") == 1
+    assert list(nothing.iterdir()) == []

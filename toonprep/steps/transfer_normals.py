@@ -121,8 +121,9 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     return summary(rows, proxy=described, id=options.id)
 
 
-def _proxy(options: Options, targets: list[Target]) -> tuple[Callable[[Target], Any], dict[str, Any]]:
-    """``(proxy for a target, description for the report)``."""
+def _proxy(options: Options, targets: list[Target], warn: bool = True
+           ) -> tuple[Callable[[Target], Any], dict[str, Any]]:
+    """``(proxy for a target, description for the report)``; ``warn``: say which targets get no proxy."""
     spec = options.proxy
     if spec.startswith("mesh:"):
         mesh = _mesh_proxy(spec[5:], options.proxy_transform)
@@ -132,7 +133,7 @@ def _proxy(options: Options, targets: list[Target]) -> tuple[Callable[[Target], 
         return (lambda target: _smoothed(target, iterations)), {"type": "smoothed", "iterations": iterations}
     if spec == "remeshed" or spec.startswith("remeshed:"):
         faces = _remeshed_faces(spec)
-        return _remeshed_per_mesh(targets, faces), {"type": "remeshed", "faces": faces}
+        return _remeshed_per_mesh(targets, faces, warn), {"type": "remeshed", "faces": faces}
     require(spec in SHAPES, f"unknown proxy {spec!r}: use {', '.join(SHAPES)}, mesh:FILE[#node], smoothed[:ITER] "
                             "or remeshed[:FACES]")
     require(options.mapping != "nearest-vertex", "the nearest-vertex mapping needs a mesh or smoothed proxy")
@@ -156,7 +157,8 @@ def _remeshed_faces(spec: str) -> int:
     return int(match.group(1)) if match.group(1) else DEFAULT_FACES
 
 
-def _remeshed_per_mesh(targets: list[Target], faces: int) -> Callable[[Target], MeshProxy | str]:
+def _remeshed_per_mesh(targets: list[Target], faces: int, warn: bool = True
+                       ) -> Callable[[Target], MeshProxy | str]:
     """For a target: the remeshed proxy of its mesh (:func:`_remeshed`, built once per mesh from all of its
     targets), or, where the mesh's selection is too small for one, the reason (a string). One warning names every
     primitive so left alone, with its mesh's triangle count."""
@@ -169,7 +171,7 @@ def _remeshed_per_mesh(targets: list[Target], faces: int) -> Callable[[Target], 
             built[mesh] = _remeshed(members, faces)
     small = [(t.primitive.label, built[m]) for m, members in by_mesh.items() if isinstance(built.get(m), str)
              for t in members if (t.weight > 0.0).any()]
-    if small:
+    if small and warn:
         warnings.warn(f"the remeshed proxy needs at least {MIN_TRIANGLES} distinct selected triangles per mesh; "
                       f"these primitives keep their normals: {'; '.join(f'{l} ({r})' for l, r in small)}")
     return lambda target: built[target.primitive.mesh_index]
@@ -199,7 +201,7 @@ def proxy_meshes(doc: Document, options: Options) -> list[tuple[str, np.ndarray,
     ``mesh N 'name'``), in the proxy space; one entry for a ``mesh:`` proxy. Analytic shapes are refused."""
     require(options.proxy.split(":")[0] not in SHAPES, "--save-proxy needs a mesh, smoothed or remeshed proxy")
     targets = [t for t in prepare(doc, NAME, options, options.proxy_transform) if (t.weight > 0.0).any()]
-    proxy_for, _ = _proxy(options, targets)
+    proxy_for, _ = _proxy(options, targets, warn=False)  # apply warns
     if options.proxy.startswith("mesh:"):
         mesh = proxy_for(targets[0]) if targets else _mesh_proxy(options.proxy[5:], options.proxy_transform)
         return [("mesh", mesh.positions, mesh.triangles)]
@@ -208,7 +210,9 @@ def proxy_meshes(doc: Document, options: Options) -> list[tuple[str, np.ndarray,
         built = [(_mesh_label(t), proxy_for(t)) for t in one.values()]
     else:
         built = [(t.primitive.label, proxy_for(t)) for t in targets]
-    return [(label, mesh.positions, mesh.triangles) for label, mesh in built if not isinstance(mesh, str)]
+    saved = [(label, mesh.positions, mesh.triangles) for label, mesh in built if not isinstance(mesh, str)]
+    require(saved or not built, "no selected mesh has enough triangles for a remeshed proxy: nothing to save")
+    return saved
 
 
 def _mesh_label(target: Target) -> str:
