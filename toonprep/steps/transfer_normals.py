@@ -173,7 +173,8 @@ def _remeshed_per_mesh(targets: list[Target], faces: int, warn: bool = True
              for t in members if (t.weight > 0.0).any()]
     if small and warn:
         warnings.warn(f"the remeshed proxy needs at least {MIN_TRIANGLES} distinct selected triangles per mesh; "
-                      f"these primitives keep their normals: {'; '.join(f'{l} ({r})' for l, r in small)}")
+                      f"these primitives keep their normals: {'; '.join(f'{label} ({why})' for label, why in small)}",
+                      stacklevel=2)
     return lambda target: built[target.primitive.mesh_index]
 
 
