@@ -29,10 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     proxy.add_argument("--proxy", default="ellipsoid", metavar="SPEC",
                        help="sphere, ellipsoid (default), capsule, cylinder, plane, box (rounded by --radius), "
                             "mesh:PROXY.glb[#node], smoothed[:ITER] (Taubin-smoothed selection, default 50) or "
-                            "remeshed[:FACES] (selection and falloff ring closed, decimated to FACES, default 500, "
-                            "and Loop-subdivided; needs pymeshlab)")
+                            "remeshed[:FACES] (one per mesh: selection and falloff ring closed, decimated to FACES, "
+                            "default 500, and Loop-subdivided; needs pymeshlab)")
     proxy.add_argument("--save-proxy", type=Path, metavar="FILE.glb",
-                       help="also write the mesh, smoothed or remeshed proxy used (one mesh per primitive)")
+                       help="also write the mesh, smoothed or remeshed proxy used (one mesh per primitive; "
+                            "remeshed: per mesh)")
     proxy.add_argument("--center", metavar="X,Y,Z", help="proxy centre (a point on the plane)")
     proxy.add_argument("--radii", metavar="A,B,C", help="ellipsoid semi-axes, box half extents")
     proxy.add_argument("--radius", type=float, metavar="R", help="sphere/capsule/cylinder radius, box edge rounding")
