@@ -51,9 +51,14 @@ def test_masks_then_liltoon_keeps_the_width_without_overwrite(head, tmp_path, ca
     assert run(LILTOON, head, outlined) == 0
     capsys.readouterr()
     assert main(["bake-outline-normals", str(masked), "-o", str(both), "--preset", "liltoon", "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
     notes = [n for row in report["primitives"] for n in row["notes"]]
     assert any("bake-masks' offset mask" in n and "kept in the file" in n for n in notes), notes
+    # the lost offset is a warning on stderr, naming it and the two ways to keep it
+    warned = [line for line in captured.err.splitlines() if line.startswith("toonprep: warning: ")]
+    assert len(warned) == 1 and "offset mask" in warned[0], captured.err
+    assert "--offset-channel color:1.r" in warned[0] and "--outline-width only" in warned[0], warned
     width = codes(masked)[:, 3]
     assert width.min() < 128 < width.max()  # a real width mask, not a constant
     assert np.array_equal(codes(both)[:, 3], width)  # bake-masks' width kept in alpha
@@ -173,3 +178,74 @@ def test_removing_both_in_either_order_gives_back_the_input(head, tmp_path, firs
         order[1].remove(doc)
         doc.save(tmp_path / "removed.glb")
         assert (tmp_path / "removed.glb").read_bytes() == head.read_bytes(), order
+
+
+# ------------------------------------------------------------------ re-baking the masks under the outline bake
+SEQUENCE_MODELS = ["LeePerrySmith.glb", "Fox.glb"]
+CURVATURE = ["bake-masks", "--outline-width", "curvature", "--rays", "8", "-q"]
+THICKNESS = ["bake-masks", "--outline-width", "thickness", "--rays", "8", "-q"]
+
+
+def alpha_codes(path, channel: str = "COLOR_0") -> np.ndarray:
+    """The alpha of ``channel`` of every primitive, as unorm8 codes, one array."""
+    prims = load(path).primitives()
+    return np.concatenate([np.rint(p.attribute(channel).reshape(p.vertex_count, -1)[:, 3].astype(np.float64) * 255)
+                           for p in prims]).astype(int)
+
+
+@pytest.fixture(params=SEQUENCE_MODELS)
+def model(request):
+    path = MODELS / request.param
+    if not path.exists():
+        pytest.skip(f"{path} not found")
+    return path
+
+
+@pytest.mark.parametrize("then", ["retarget", "remove-masks-first", "remove-outline-first"])
+def test_a_masks_rebake_under_the_outline_bake_is_the_one_that_stays(model, tmp_path, capsys, then):
+    """masks (curvature) -> liltoon -> masks (thickness) -> threejs / removals: the outline bake keeps the set from
+    before it to put back, and the re-bake updates that set, so retargeting or removing the outline bake brings
+    back the thickness mask (the latest), never the curvature one; removing both in either order gives back the
+    input bit for bit. Then a re-bake with the same options keeps every painted-vertex count at 0."""
+    a1, a2, a3, a4, alone = (tmp_path / f"{n}.glb" for n in ("a1", "a2", "a3", "a4", "alone"))
+    assert run(CURVATURE, model, a1) == 0 and run(LILTOON, a1, a2) == 0 and run(THICKNESS, a2, a3) == 0
+    assert run(THICKNESS, model, alone) == 0
+    latest, first = alpha_codes(alone), alpha_codes(a1)
+    assert not np.array_equal(latest, first)  # the two masks differ: the test can tell them apart
+    assert np.array_equal(alpha_codes(a3), latest)  # the live set's alpha: the re-bake's width
+    doc = load(a3)
+    kept = [p.json["extras"]["toonprep"]["outline_normals.original.COLOR_0"]["accessor"] for p in doc.primitives()]
+    assert np.array_equal(np.concatenate([np.rint(doc.read_accessor(k)[:, 3] * 255) for k in kept]), latest)
+    outputs = [a1, a2, a3]
+    if then == "retarget":
+        assert run(["bake-outline-normals", "--preset", "threejs", "-q"], a3, a4) == 0
+        assert np.array_equal(alpha_codes(a4), latest)  # the thickness mask came back, not the curvature one
+        prim = load(a4).primitives()[0]
+        record = prim.json["extras"]["toonprep"]["masks"]
+        assert record["accessor"] == prim.attributes["COLOR_0"]  # the record names the set in use
+        capsys.readouterr()
+        assert main(["bake-masks", str(a4), "-o", str(tmp_path / "a5.glb"), "--outline-width", "thickness",
+                     "--rays", "8", "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["totals"]["kept_painted"] == 0  # nothing taken for paint
+        assert np.array_equal(alpha_codes(tmp_path / "a5.glb"), latest)
+        outputs += [a4, tmp_path / "a5.glb"]
+        source = a4
+    else:
+        source = a3
+    steps = (bake_masks, bake_outline_normals) if then != "remove-outline-first" else \
+        (bake_outline_normals, bake_masks)
+    orders = [steps] if then != "retarget" else [(bake_masks, bake_outline_normals),
+                                                 (bake_outline_normals, bake_masks)]
+    for order in orders:
+        doc = load(source)
+        order[0].remove(doc)
+        if order[0] is bake_outline_normals and then != "retarget":
+            doc.save(tmp_path / "half.glb")
+            assert np.array_equal(alpha_codes(tmp_path / "half.glb"), latest)  # the latest mask, on its own
+            outputs.append(tmp_path / "half.glb")
+        order[1].remove(doc)
+        doc.save(tmp_path / "removed.glb")
+        assert (tmp_path / "removed.glb").read_bytes() == model.read_bytes(), [o.__name__ for o in order]
+    reports = validator.validate_many([model, *outputs])
+    for path in outputs:
+        assert validator.new_issues(reports[model], reports[path]) == [], path.name

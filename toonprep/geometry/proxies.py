@@ -544,10 +544,15 @@ def _principal_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return mean, rotation, variances[order]
 
 
+def _article(word: str) -> str:
+    """The indefinite article before ``word`` in a message (an ellipsoid, a sphere)."""
+    return "an" if word[:1].lower() in "aeiou" else "a"
+
+
 def _solve(design: np.ndarray, rhs: np.ndarray, shape: str) -> np.ndarray:
     """Least-squares solution of ``design @ x = rhs``; refuses rank-deficient systems (degenerate point sets)."""
     solution, _, rank, _ = np.linalg.lstsq(design, rhs, rcond=None)
-    require(rank == design.shape[1], f"the points are too degenerate for a {shape} fit")
+    require(rank == design.shape[1], f"the points are too degenerate for {_article(shape)} {shape} fit")
     return solution
 
 
@@ -598,7 +603,7 @@ def _fit_axis_circle(points: np.ndarray, shape: str) -> tuple[np.ndarray, np.nda
                       np.square(across / scale).sum(axis=1), shape)
     circle, k = solution[:2], solution[2]
     radius = scale * math.sqrt(max(k + circle @ circle, 0.0))
-    require(radius > 0.0, f"the points are too degenerate for a {shape} fit")
+    require(radius > 0.0, f"the points are too degenerate for {_article(shape)} {shape} fit")
     low, high = float(local[:, 0].min()), float(local[:, 0].max())
     centre = mean + rotation @ np.array([0.5 * (low + high), scale * circle[0], scale * circle[1]])
     return centre, axis, 0.5 * (high - low), radius

@@ -32,7 +32,10 @@ alpha of bake-outline-normals' COLOR target is a width, which the width mask may
 was before the first bake is kept in ``primitive.extras.toonprep["masks.original.COLOR_N"]`` (the same accessor,
 no copy) and put back by :func:`remove` or when a later bake writes another set (under a later outline bake,
 :func:`remove` puts the alpha back and hands the outline bake the set as it was, so it gives back the input when
-removed too; :func:`take_back` keeps the width when the outline bake is removed first). What the bake wrote is
+removed too; :func:`take_back` keeps the width when the outline bake is removed first). A re-bake into a set a
+later outline bake took writes the masks into the set that bake keeps to put back (``outline_normals.original.
+COLOR_N``, :func:`toonprep.steps.channel_safety.masks_under_outline`) and the width into the live alpha, so moving
+or removing the outline bake brings back the latest masks (:func:`_store_under_outline`). What the bake wrote is
 recorded in
 ``primitive.extras.toonprep.masks`` = ``{"channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a",
 "accessor": k}`` (k: the set's values as baked: the set's own accessor, or a copy where vertices painted since keep
@@ -57,13 +60,16 @@ from toonprep.geometry.encodings import quantize_unorm
 from toonprep.geometry.normals import vertex_normals
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive
+from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
 from toonprep.steps.channel_safety import (
     MASKS_RECORD,
     describe_data,
     insert_key,
     masks_original_to_outline,
     masks_record,
+    masks_under_outline,
     neutral_set,
+    next_color_set,
     outline_channels,
     painted_mask,
     release_entries,
@@ -312,8 +318,8 @@ def _check(prim: Primitive, plan: Plan, options: Options) -> None:
                 f"{prim.label} has no COLOR_{plan.set_index - 1}" + (" once the bake moves off it (it made it)"
                                                                      if leaves else "")
                 + f": glTF numbers colour sets from 0 without gaps, so use COLOR_"
-                f"{plan.set_index - 1 if leaves else _next_set(prim)} (--preset or --offset-channel/--width-channel "
-                f"color:N.c)")
+                f"{plan.set_index - 1 if leaves else next_color_set(prim)} (--preset or --offset-channel/"
+                f"--width-channel color:N.c)")
     else:
         accessor = prim.doc.json["accessors"][prim.attributes[channel]]
         require(accessor.get("componentType") == FLOAT or bool(accessor.get("normalized")),
@@ -371,13 +377,6 @@ def _goes_with_the_bake(prim: Primitive, record: dict[str, Any]) -> bool:
     return bool(np.array_equal(_rgba(prim.attribute(channel), n), _rgba(prim.doc.read_accessor(record["accessor"]), n)))
 
 
-def _next_set(prim: Primitive) -> int:
-    k = 0
-    while f"COLOR_{k}" in prim.attributes:
-        k += 1
-    return k
-
-
 def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.ndarray]) -> dict[str, Any]:
     """Write the masks into the primitive (see the module docstring); returns its report row."""
     record = masks_record(prim)
@@ -387,7 +386,9 @@ def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.nd
     created = "extras" not in prim.json or (record or {}).get("extras_created") is True
     channel, n = plan.channel, prim.vertex_count
     had = channel in prim.attributes
-    current = _rgba(prim.attribute(channel), n) if had else np.ones((n, 4))
+    under = masks_under_outline(prim, channel)  # bake-outline-normals took the set since and keeps it to put back
+    live = _rgba(prim.attribute(channel), n) if had else np.ones((n, 4))
+    current = _rgba(prim.doc.read_accessor(under["accessor"]), n) if under is not None else live
     baked_before = _rgba(prim.doc.read_accessor(record["accessor"]), n) if record is not None else None
     owned = prim.toonprep_extras()
     if had and record is None and _original(prim, channel) is None:
@@ -409,10 +410,16 @@ def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.nd
             values[:, component] = np.where(painted, current[:, component], new)
         else:
             values[:, component] = new
-    encoding = _encoding(prim, channel, options)
-    stored = _write(prim, channel, values, encoding)
-    baked = stored if np.array_equal(_decode(values, encoding), _decode(pure, encoding)) else \
-        prim.doc.add_accessor(_encode(pure, encoding), **_accessor_encoding(encoding))
+    if under is not None:  # the masks go into the set the outline bake keeps; its width (alpha) into the live set
+        stored, baked, kept = _store_under_outline(prim, channel, under, record, values, pure, live, current,
+                                                   plan, options, kept)
+    else:
+        encoding = _encoding(prim, channel, options)
+        same = had and prim.attribute(channel).reshape(n, -1).shape[1] == 4 and \
+            _same(values, current, encoding)
+        stored = prim.attributes[channel] if same else _write(prim, channel, values, encoding)  # unchanged: kept
+        baked = stored if np.array_equal(_decode(values, encoding), _decode(pure, encoding)) else \
+            prim.doc.add_accessor(_encode(pure, encoding), **_accessor_encoding(encoding))
     owned[RECORD] = {"channel": channel, "components": "".join(c for c in "rgba" if c in layout.values()),
                      **{mask: layout[mask] for mask in ("offset", "width") if mask in layout}, "accessor": baked}
     if created:
@@ -426,6 +433,46 @@ def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.nd
     return row
 
 
+def _store_under_outline(prim: Primitive, channel: str, under: dict[str, Any], record: dict[str, Any],
+                         values: np.ndarray, pure: np.ndarray, live: np.ndarray, kept_set: np.ndarray,
+                         plan: Plan, options: Options, kept: int) -> tuple[int, int, int]:
+    """A re-bake into COLOR set ``channel`` that bake-outline-normals took after the first bake (``under``: its
+    ``outline_normals.original.CHANNEL`` entry, the masked set it puts back when removed or moved): that kept set
+    (``kept_set``, its values) gets the new masks (``values``, with paint layered as in :func:`_store`), in a new
+    accessor the entry then names, so switching the outline's target or removing it brings back these masks, not
+    the earlier ones. The live set gets what it shares with them: the width in alpha, where the alpha still holds
+    the kept set's (not painted or set by the outline's ``--width`` since; everywhere with ``overwrite``), and a
+    component written with ``overwrite`` into the outline normal. Unchanged values keep their accessors (a re-bake
+    with the same options gives the same file). Returns (the kept set's accessor, the pure bake's accessor, the
+    painted vertices kept)."""
+    n, doc = prim.vertex_count, prim.doc
+    encoding = _encoding_of(doc, under["accessor"])
+    lower = under["accessor"]
+    if not _same(values, kept_set, encoding):
+        lower = doc.add_accessor(_encode(values, encoding), target=TARGET_ARRAY_BUFFER,
+                                 **_accessor_encoding(encoding))
+        under["accessor"] = lower
+    if _same(pure, values, encoding):
+        baked = lower
+    elif _same(pure, _rgba(doc.read_accessor(record["accessor"]), n), encoding):
+        baked = record["accessor"]
+    else:
+        baked = doc.add_accessor(_encode(pure, encoding), **_accessor_encoding(encoding))
+    out, painted = live.copy(), np.zeros(n, bool)
+    live_encoding = _encoding(prim, channel, options)
+    for component in plan.components.values():
+        if component == 3:
+            held = (_encode(live[:, 3], live_encoding) != _encode(kept_set[:, 3], live_encoding))
+            held &= not options.overwrite
+            painted |= held
+            out[:, 3] = np.where(held, live[:, 3], values[:, 3])
+        else:  # only with overwrite (the outline normal is refused otherwise): written as without the outline bake
+            out[:, component] = values[:, component]
+    if not _same(out, live, live_encoding):
+        _write(prim, channel, out, live_encoding)
+    return lower, baked, kept + int(painted.sum())
+
+
 def _rgba(values: np.ndarray, n: int) -> np.ndarray:
     values = np.asarray(values, np.float64).reshape(n, -1)
     return values if values.shape[1] == 4 else np.column_stack([values, np.ones(n)])
@@ -433,9 +480,14 @@ def _rgba(values: np.ndarray, n: int) -> np.ndarray:
 
 def _encoding(prim: Primitive, channel: str, options: Options) -> str:
     if channel in prim.attributes:
-        ctype = prim.doc.json["accessors"][prim.attributes[channel]].get("componentType")
-        return {UNSIGNED_BYTE: "unorm8", UNSIGNED_SHORT: "unorm16"}.get(ctype, "float")
+        return _encoding_of(prim.doc, prim.attributes[channel])
     return options.encoding
+
+
+def _encoding_of(doc: Document, accessor: int) -> str:
+    """The encoding (unorm8, unorm16, float) of a COLOR accessor."""
+    ctype = doc.json["accessors"][accessor].get("componentType")
+    return {UNSIGNED_BYTE: "unorm8", UNSIGNED_SHORT: "unorm16"}.get(ctype, "float")
 
 
 def _encode(values: np.ndarray, encoding: str) -> np.ndarray:
@@ -447,6 +499,11 @@ def _encode(values: np.ndarray, encoding: str) -> np.ndarray:
 def _decode(values: np.ndarray, encoding: str) -> np.ndarray:
     code = _encode(values, encoding)
     return code / float(np.iinfo(code.dtype).max) if code.dtype.kind == "u" else code.astype(np.float64)
+
+
+def _same(a: np.ndarray, b: np.ndarray, encoding: str) -> bool:
+    """Whether ``a`` and ``b`` store the same codes in ``encoding``."""
+    return bool(np.array_equal(_encode(a, encoding), _encode(b, encoding)))
 
 
 def _accessor_encoding(encoding: str) -> dict[str, Any]:
@@ -480,6 +537,7 @@ def _unbake(prim: Primitive) -> int:
     channel, n = record["channel"], prim.vertex_count
     original = _original(prim, channel)
     kept = 0
+    under = masks_under_outline(prim, channel) is not None  # bake-masks came first: the outline bake keeps its set
     if channel in prim.attributes:
         shared = channel in outline_channels(prim)  # bake-outline-normals wrote the set since: its rgb is theirs
         current = _rgba(prim.attribute(channel), n)
@@ -496,7 +554,8 @@ def _unbake(prim: Primitive) -> int:
         if shared:  # the width goes back to the alpha before the masks; the outline bake keeps the set before them
             if not np.array_equal(values, current):
                 _write(prim, channel, values, _encoding(prim, channel, Options()))
-            masks_original_to_outline(prim, channel, original["accessor"] if original else None)
+            if under:
+                masks_original_to_outline(prim, channel, original["accessor"] if original else None)
         elif kept or foreign:  # the set keeps what was painted since, in the bake's components or the others
             _write(prim, channel, values, _encoding(prim, channel, Options()))
         elif original is not None:

@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -88,6 +89,7 @@ from toonprep.steps.channel_safety import (
     insert_key,
     masks_width_in_alpha,
     neutral_set,
+    next_color_set,
     painted_mask,
     release_entries,
     superseded_masks,
@@ -449,6 +451,7 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     if superseded and channel not in ours:
         job.notes.append(f"{channel} held bake-masks' {' and '.join(superseded)} mask: replaced by the outline "
                          f"normal and width (kept in the file, back when this bake is removed)")
+        _warn_superseded(prim, channel, superseded)
     if plan.target == "tangent" and not options.overwrite and _normal_texture(prim):  # even over our own TANGENT
         raise ToonprepError(f"{prim.label}: its material has a normal texture, which needs TANGENT for the normal "
                             f"map's frame; pass --overwrite to store the outline normal there anyway")
@@ -471,6 +474,21 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     elif plan.target == "color" and plan.width is None:
         job.width = _default_width(job)
     return job
+
+
+def _warn_superseded(prim: Primitive, channel: str, superseded: list[str]) -> None:
+    """Warn that the COLOR target replaces bake-masks' ``superseded`` masks in ``channel`` (an offset in rgb, a
+    width in alpha an explicit ``--width`` replaces): what is lost from the shaded result and how to keep it."""
+    keep, free = [], next_color_set(prim)
+    if "offset" in superseded:
+        keep.append(f"to keep the offset, bake the masks into another COLOR set (bake-masks --offset-channel "
+                    f"color:{free}.r --width-channel color:{free}.a); a width alone shares this set (bake-masks "
+                    f"after this bake with --outline-width only)")
+    if "width" in superseded:
+        keep.append("to keep the width mask in alpha, leave out --width")
+    warnings.warn(f"{prim.label}: the outline bake in {channel} replaces bake-masks' {' and '.join(superseded)} "
+                  f"mask there (kept in the file, back when this bake is removed); {'; '.join(keep)}",
+                  UserWarning, stacklevel=2)
 
 
 def _next_free(view: dict[str, int], channel: str) -> int:

@@ -10,7 +10,8 @@ bake is removed. This module holds what both need to apply it:
 * how two toonprep steps share one COLOR set: its alpha is the outline width in both conventions (bake-masks'
   ``width`` in ``a``, bake-outline-normals' COLOR target), so one bake keeps the other's width there
   (:func:`masks_width_in_alpha`), while its rgb is the outline normal once bake-outline-normals writes the set
-  (a bake-masks mask there is then superseded: :func:`superseded_masks`);
+  (a bake-masks mask there is then superseded: :func:`superseded_masks`); where bake-masks came first, the set
+  the outline bake keeps holds the masks (:func:`masks_under_outline`);
 * how to say what a channel holds in a refusal (:func:`describe_data`);
 * how to put a channel back or keep sets contiguous: :func:`insert_key`, :func:`neutral_set`.
 
@@ -139,6 +140,14 @@ def insert_key(holder: dict[str, Any], position: int, key: str, value: Any) -> N
     holder.update(items)
 
 
+def next_color_set(prim: Primitive) -> int:
+    """The number of the first COLOR set ``prim`` lacks (where a new set goes)."""
+    k = 0
+    while f"COLOR_{k}" in prim.attributes:
+        k += 1
+    return k
+
+
 def neutral_set(prim: Primitive, name: str) -> None:
     """Write a neutral set ``name``: COLOR white (unorm8, the identity on the base colour) or TEXCOORD zeros; what
     keeps COLOR/TEXCOORD sets contiguous where a higher set stays."""
@@ -164,6 +173,24 @@ def release_entries(prim: Primitive, keys: list[str], extras_created: bool) -> N
     del prim.json["extras"]["toonprep"]
     if not prim.json["extras"] and extras_created:
         del prim.json["extras"]
+
+
+def masks_under_outline(prim: Primitive, channel: str) -> dict[str, Any] | None:
+    """bake-outline-normals' kept set ``outline_normals.original.CHANNEL`` where it is bake-masks' set: bake-masks
+    wrote COLOR set ``channel`` before bake-outline-normals took it, so the set the outline bake puts back when it
+    is removed or moves holds the masks (a bake-masks re-bake updates that set; removing bake-masks first hands it
+    the set as it was before the masks). Which bake came first: the order of their records in
+    ``extras.toonprep`` (each step keeps its record's place when it re-bakes, and a record is added last). Returns
+    the entry, or None (no such set, or bake-masks came second: its masks are then in the live set only)."""
+    owned = (prim.json.get("extras") or {}).get("toonprep")
+    record = masks_record(prim)
+    entry = toonprep_entry(prim, f"{OUTLINE_RECORD}.original.{channel}")
+    if record is None or record["channel"] != channel or entry is None or channel not in outline_channels(prim):
+        return None
+    keys = list(owned)
+    if keys.index(MASKS_RECORD) > keys.index(OUTLINE_RECORD) or not isinstance(entry.get("accessor"), int):
+        return None
+    return entry if 0 <= entry["accessor"] < len(prim.doc.json.get("accessors", [])) else None
 
 
 def masks_original_to_outline(prim: Primitive, channel: str, accessor: int | None) -> None:
