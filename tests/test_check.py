@@ -138,20 +138,23 @@ def test_altered_values_zero_normals_and_degenerate_triangles(models_dir, tmp_pa
     report = check_document(load(broken), load(baked))
     lines = [f["line"] for f in report["findings"]]
     made = " (the baked file had 0 in all: a later tool made them)"
-    assert f"{prim.label}: 3 NORMAL rows are zero or NaN{made}" in lines
+    assert f"{prim.label}: 3 NORMAL rows are zero (3 position(s) where the baked file had no zero NORMAL: a later " \
+           "tool made them)" in lines
     assert f"{prim.label}: 1 POSITION rows are NaN or infinite{made}" in lines
     assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area){made}" in lines
     assert any("differ from the baked outline normal" in line for line in lines)
     assert report["compared"][0]["differing"] >= 1
     health = [f for f in report["findings"] if f["kind"] == "health"]
     assert len(health) == 3 and all(f["origin"] == "downstream" and f["fails"] for f in health)
-    assert report["health"]["file"] == {"zero_normals": 3, "bad_positions": 1, "degenerate_triangles": 1}
-    assert report["health"]["baked"] == {"zero_normals": 0, "bad_positions": 0, "degenerate_triangles": 0}
-    # without the baked file the health problems' origin is unknown: reported, not failing (and the flipped outline
-    # normals are still unit vectors, so alone the file passes); --strict fails on them
+    none = {"zero_normals": 0, "nan_normals": 0, "bad_positions": 0, "degenerate_triangles": 0}
+    assert report["health"]["file"] == none | {"zero_normals": 3, "bad_positions": 1, "degenerate_triangles": 1}
+    assert report["health"]["baked"] == none
+    # without the baked file the health problems' origin is unknown: the zero normals and the sliver only warn,
+    # but a NaN position is never intended and fails anyway; --strict fails on all of them
     alone = check_document(load(broken))
-    assert alone["ok"] and {f["origin"] for f in alone["findings"]} == {"unknown"}
-    assert not check_document(load(broken), strict=True)["ok"]
+    assert not alone["ok"] and {f["origin"] for f in alone["findings"]} == {"unknown"}
+    assert [f["problem"] for f in alone["findings"] if f["fails"]] == ["bad_positions"]
+    assert all(f["fails"] for f in check_document(load(broken), strict=True)["findings"])
 
 
 def test_not_unit_and_dropped_records(models_dir, tmp_path):
@@ -287,3 +290,165 @@ def test_a_dropped_channel_fails_while_the_slivers_only_warn(models_dir, tmp_pat
     report = check_document(load(worse), load(baked))
     made = [f for f in report["findings"] if f["kind"] == "health" and f["fails"]]
     assert made and all(f["origin"] == "downstream" for f in made)
+
+
+def _raw_attribute(doc, prim, name, values):
+    """Point ``name`` at float32 ``values`` written as raw bytes (toonprep refuses to write NaN: these bytes stand
+    for another tool's output)."""
+    values = np.asarray(values, np.float32)
+    view = doc.add_buffer_view(values.tobytes(), target=34962)
+    accessor = {"bufferView": view, "componentType": 5126, "count": len(values), "type": f"VEC{values.shape[1]}"}
+    if name == "POSITION":
+        finite = values[np.isfinite(values).all(axis=1)]
+        accessor |= {"min": finite.min(axis=0).tolist(), "max": finite.max(axis=0).tolist()}
+    doc.json["accessors"].append(accessor)
+    prim.attributes[name] = len(doc.json["accessors"]) - 1
+
+
+COMPENSATE = [{"name": "bake-outline-normals", "compensate": True}]
+
+
+def test_a_compensated_bake_passes_and_normalising_it_fails_against_the_bake(models_dir, tmp_path):
+    """--compensate stores width factors in [1, 4] as the vector's length: a fresh bake passes (alone and against
+    itself, lengths compared); a renormalising tool destroys them: against the bake that fails; a length out of
+    [1, 4] fails alone."""
+    baked = _bake(models_dir, tmp_path, COMPENSATE, "Duck.glb")
+    lengths = np.linalg.norm(load(baked).primitives()[0].attribute("_OUTLINE_NORMAL"), axis=1)
+    assert (lengths > 1.05).sum() > 100  # the bake really stored widths (Duck's hard edges)
+    assert _check(baked).returncode == 0
+    report = check_document(load(baked), load(baked))
+    assert report["ok"], report["findings"]
+    assert report["compared"][0]["lengths_lost"] == report["compared"][0]["lengths_differing"] == 0
+    doc = load(baked)
+    prim = doc.primitives()[0]
+    outline = prim.attribute("_OUTLINE_NORMAL").astype(np.float64)
+    prim.set_attribute("_OUTLINE_NORMAL", (outline / np.linalg.norm(outline, axis=1, keepdims=True)).astype(np.float32))
+    normalised = tmp_path / "normalised.glb"
+    doc.save(normalised)
+    done = _check(normalised, "--against", baked)
+    assert done.returncode == 1
+    assert done.stdout.splitlines() == [f"file: _OUTLINE_NORMAL: {n} of {(lengths > 1 + 0.02).sum()} baked vertices "
+                                        "with a compensated width above 1 now decode to length 1 (a later tool "
+                                        "normalised the channel): the --compensate widths are lost"
+                                        for n in [json.loads(_check(normalised, "--against", baked, "--json").stdout)[
+                                            "compared"][0]["lengths_lost"]]]
+    assert json.loads(_check(normalised, "--against", baked, "--json").stdout)["compared"][0]["lengths_lost"] > 100
+    prim.set_attribute("_OUTLINE_NORMAL", (outline * 5.0).astype(np.float32))
+    doc.save(tmp_path / "long.glb")
+    lines = [f["line"] for f in check_document(load(tmp_path / "long.glb"))["findings"]]
+    assert len(lines) == 1 and "rows are outside the compensated widths [1, 4]" in lines[0], lines
+
+
+def test_nan_positions_and_nan_outline_normals_fail_without_against(models_dir, tmp_path):
+    """A NaN position is never intent: it fails with no --against; zero normals only warn (their origin is
+    unknown); a NaN outline normal is a loss."""
+    baked = _bake(models_dir, tmp_path, [THREEJS[0]], "Duck.glb")
+    doc = load(baked)
+    prim = doc.primitives()[0]
+    positions = prim.positions.copy()
+    positions[7] = np.nan
+    _raw_attribute(doc, prim, "POSITION", positions)
+    normals = prim.normals.copy()
+    normals[:5] = 0.0
+    prim.set_attribute("NORMAL", normals)
+    nan_position = tmp_path / "nanP.glb"
+    doc.save(nan_position)
+    done = _check(nan_position)
+    assert done.returncode == 1
+    assert done.stdout.splitlines() == [f"{prim.label}: 1 POSITION rows are NaN or infinite"]
+    assert f"{prim.label}: 5 NORMAL rows are zero [mesh health" in done.stderr
+    doc = load(baked)
+    prim = doc.primitives()[0]
+    outline = prim.attribute("_OUTLINE_NORMAL").copy()
+    outline[3] = np.nan
+    _raw_attribute(doc, prim, "_OUTLINE_NORMAL", outline)
+    lines = [f["line"] for f in check_document(doc)["findings"]]
+    assert lines == [f"{prim.label}: _OUTLINE_NORMAL: 1 of {len(outline)} rows do not decode to unit vectors "
+                     "(length off by up to 0.000, 1 of them NaN or infinite)"]
+
+
+def _unweld(doc):
+    """De-index every primitive, as a tool that unwelds does: one row per triangle corner."""
+    for prim in doc.primitives():
+        corners = prim.triangles.reshape(-1)
+        rows = {name: prim.attribute(name)[corners] for name in prim.attributes}
+        for name, values in rows.items():
+            prim.attributes[name] = doc.add_accessor(values, target=34962, bounds=name == "POSITION")
+        del prim.json["indices"]
+
+
+def test_an_unweld_does_not_make_the_inputs_zero_normal_downstream(models_dir, tmp_path):
+    """Duck with one zero NORMAL of its own, baked, then de-indexed by a later tool: the zero row is copied into
+    each corner, but it is the same position, so it stays the input's (a warning); a zero NORMAL at a new position
+    is downstream and fails."""
+    doc = load(models_dir / "Duck.glb")
+    prim = doc.primitives()[0]
+    normals = prim.normals.copy()
+    normals[100] = 0.0
+    prim.set_attribute("NORMAL", normals)
+    apply_steps(doc, pipeline_from_dict({"step": [THREEJS[0]]}))
+    baked = tmp_path / "zbaked.glb"
+    doc.save(baked)
+    doc = load(baked)
+    _unweld(doc)
+    unwelded = tmp_path / "zdown.glb"
+    doc.save(unwelded)
+    report = check_document(load(unwelded), load(baked))
+    assert report["ok"], report["findings"]
+    assert report["health"]["file"]["zero_normals"] > report["health"]["baked"]["zero_normals"] == 1
+    assert [(f["problem"], f["origin"]) for f in report["findings"]] == [("zero_normals", "input")]
+    prim = doc.primitives()[0]
+    normals = prim.normals.copy()
+    far = int(np.argmax(np.linalg.norm(prim.positions - load(baked).primitives()[0].positions[100], axis=1)))
+    normals[far] = 0.0
+    prim.set_attribute("NORMAL", normals)
+    doc.save(unwelded)
+    done = _check(unwelded, "--against", baked)
+    assert done.returncode == 1
+    assert done.stdout.endswith("(1 position(s) where the baked file had no zero NORMAL: a later tool made them)\n")
+
+
+def test_dropped_normal_layer_starts_warn_and_fail_with_strict(models_dir, tmp_path):
+    """gltfpack drops the _TOONPREP_NORMAL_START_k attributes and keeps the layer records: check warns (a rerun
+    from the current NORMAL recovers it), --strict fails."""
+    flatten = {"name": "edit-normals", "operation": "flatten", "axis": [0.0, 1.0, 0.0]}
+    path = _bake(models_dir, tmp_path, [flatten], "Duck.glb")
+    assert _check(path, "--strict").returncode == 0
+    doc = load(path)
+    prim = doc.primitives()[0]
+    assert prim.json["extras"]["toonprep"]["edit-normals"]["attribute"] == "_TOONPREP_NORMAL_START_0"
+    del prim.attributes["_TOONPREP_NORMAL_START_0"]
+    dropped = tmp_path / "dropped.glb"
+    doc.save(dropped)
+    line = (f"{prim.label}: normal layer 'edit-normals' lost its start (_TOONPREP_NORMAL_START_0 is gone, a later "
+            "tool dropped it): recoverable only by rerunning it from the current NORMAL, which then stacks on the "
+            "edits above it instead of replacing its own")
+    done = _check(dropped)
+    assert done.returncode == 0 and done.stdout.endswith("; 1 lost normal-layer start(s)\n")
+    assert done.stderr == f"toonprep: warning: {line} [recoverable, not a toon channel: --strict fails on it]\n"
+    strict = _check(dropped, "--strict")
+    assert strict.returncode == 1 and strict.stdout.splitlines() == [line]
+
+
+def test_bake_masks_record_channel_and_values_are_checked(models_dir, tmp_path):
+    """bake-masks' COLOR set and record: a fresh bake passes; altered alpha, a dropped set and a dropped record
+    fail."""
+    path = _bake(models_dir, tmp_path, [{"name": "bake-masks", "outline_width": "curvature"}], "Duck.glb")
+    report = check_document(load(path), load(path))
+    assert report["ok"] and report["checked"] == ["bake-masks"], report["findings"]
+    doc = load(path)
+    prim = doc.primitives()[0]
+    colors = prim.attribute("COLOR_0").astype(np.float32)
+    colors[:20, 3] = np.clip(colors[:20, 3] + 0.5, 0, 1) - np.where(colors[:20, 3] > 0.5, 0.5, 0.0)
+    colors[:20, 0] = 0.25  # not a mask component: free to change
+    prim.set_attribute("COLOR_0", colors)
+    lines = [f["line"] for f in check_document(doc)["findings"]]
+    assert len(lines) == 1 and lines[0].startswith(f"{prim.label}: COLOR_0: bake-masks' masks (a) differ from what "
+                                                   "was baked") and "at 20 of" in lines[0], lines
+    del prim.attributes["COLOR_0"]
+    assert [f["line"] for f in check_document(doc)["findings"]] == [
+        f"{prim.label}: COLOR_0 (bake-masks' masks) is gone"]
+    doc = load(path)
+    del doc.primitives()[0].json["extras"]
+    assert [f["line"] for f in check_document(doc)["findings"]] == [
+        f"{prim.label}: bake-masks' record (extras.toonprep.masks) is gone"]

@@ -3,26 +3,35 @@
 For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped that record, in the ``against`` file):
 
 * ``bake-outline-normals``: every triangle primitive still has the channel (by name; a name that only differs in
-  case counts as re-found, with a note), it decodes to unit vectors (no zero, NaN or rescaled rows), and a
-  tangent-space bake still has its TANGENT frame and was not followed by a normal edit (a stale frame).
+  case counts as re-found, with a note), it decodes to unit vectors (no zero, NaN or rescaled rows; a
+  ``compensate`` bake: lengths, the width factors, in [1, clamp]), and a tangent-space bake still has its TANGENT
+  frame and was not followed by a normal edit (a stale frame).
+* ``bake-masks``: its record (``extras.toonprep.masks``) names an accessor, its COLOR set is there, the masked
+  components are finite and, where the record's accessor still lines up with the vertices and no ``paint`` ran
+  since, hold what was baked.
 * ``build-adjacency``: every primitive's ``extras.toonprep.adjacency`` accessor exists, holds 6 indices per triangle
   and its corner slots are the index buffer's triangles (a re-indexing tool breaks that).
 * ``edit-normals``, ``transfer-normals``, ``paint``: NORMAL is still there.
 * ``extract-edges``: its LINES meshes (``<mesh>_toonprep_edges``) are still there.
 * ``embed-ramp``: the material still names its ramp texture (``extras.toonprep.ramp.texture``), and it has an image.
 
+Normal layers, every primitive: a layer whose start attribute (``_TOONPREP_NORMAL_START_k``) a tool dropped is a
+``layer`` finding: recoverable (by rerunning the layer from the current NORMAL), so it fails only with ``strict``.
+
 Health, every triangle primitive: zero or NaN NORMAL rows, NaN or infinite positions, degenerate triangles (a
-repeated index or zero area). These are about the mesh, not about toonprep's channels, and an artist's mesh often has
-them from the start (slivers), so a health finding fails the check only where a later tool made it: with ``against``,
-a problem the checked file has more of (over the whole scene, as tools merge and split primitives) than the file
-toonprep wrote is ``origin`` ``downstream`` and fails; one it had already is ``input`` and does not; without
-``against`` the origin is ``unknown`` and it does not. ``strict`` makes every finding fail.
+repeated index or zero area). NaN and infinity (:data:`NEVER_INTENDED`) always fail. The others are often the
+artist's from the start (slivers), so they fail only where a later tool made them: with ``against``, a zero NORMAL at
+a world position where the file toonprep wrote had none (so an unweld, which copies rows, is not blamed), or more
+degenerate triangles over the whole scene (tools merge and split primitives) than it had, is ``origin``
+``downstream`` and fails; one it had already is ``input`` and does not; without ``against`` the origin is
+``unknown`` and it does not. ``strict`` makes every finding fail.
 
 ``against`` (the file toonprep wrote) compares the outline-normal channel by position, so it works after welding,
 re-indexing, merging and quantization by another tool: every baked vertex (world space) is matched to the checked
 file's vertices within ``1e-3`` of the scene's extent, and one of them must hold a direction within ``tolerance``
 degrees, in world space (tangent-space channels decoded through the file's own NORMAL and TANGENT, as a shader
-does, so a regenerated or quantized frame counts too).
+does, so a regenerated or quantized frame counts too); a ``compensate`` bake's lengths too (a renormalised channel
+has lost its widths).
 
 Each problem is one :class:`Finding`; the file passes when none of them ``fails``.
 """
@@ -47,11 +56,12 @@ MATCH_FRACTION = 1e-3  # position match radius, as a fraction of the scene's ext
 
 @dataclass(frozen=True)
 class Finding:
-    """One problem: ``kind`` is ``loss`` (a baked channel did not survive) or ``health``; ``where`` names it.
+    """One problem: ``kind`` is ``loss`` (a baked channel did not survive), ``health`` or ``layer`` (a normal layer
+    lost its start attribute); ``where`` names it.
 
     Health findings also say which ``problem`` (one of :data:`HEALTH`) and how many rows or triangles (``count``),
     and where it comes from (``origin``: ``input``, ``downstream`` or ``unknown``); ``fails``: whether it fails the
-    check (every loss does; a health finding as the module docstring says)."""
+    check (every loss does; a health or layer finding as the module docstring says)."""
 
     kind: str
     where: str
@@ -67,7 +77,9 @@ class Finding:
 
 
 #: The health problems, by the name findings and the report's ``health`` totals use.
-HEALTH = ("zero_normals", "bad_positions", "degenerate_triangles")
+HEALTH = ("zero_normals", "nan_normals", "bad_positions", "degenerate_triangles")
+#: Health problems no artist means: they fail whatever their origin.
+NEVER_INTENDED = ("nan_normals", "bad_positions")
 
 
 def check_document(doc: Document, against: Document | None = None, tolerance: float = 2.0,
@@ -83,16 +95,20 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
     if not steps:
         findings.append(Finding("loss", "file", "no toonprep steps recorded in asset.extras.toonprep (a tool "
                                 "dropped them?): nothing to check; pass --against the file toonprep wrote"))
-    prims = [p for p in doc.primitives() if "POSITION" in p.attributes and p.vertex_count > 0]
+    prims = _drawn(doc)
     names = [str(step.get("name")) for step in steps]
     checked: list[str] = []
     for i, step in enumerate(steps):
         name = names[i]
         if name == "bake-outline-normals":
-            plan = _plan(step)
+            plan, compensate = _plan(step), _compensated(step)
             later_edit = next((n for n in names[i + 1:] if n in NORMAL_STEPS), None)
             for prim in prims:
-                _check_outline(prim, plan, later_edit, findings, notes)
+                _check_outline(prim, plan, compensate, later_edit, findings, notes)
+        elif name == "bake-masks":
+            painted = "paint" in names[i + 1:]
+            for prim in prims:
+                _check_masks(doc, prim, painted, findings)
         elif name == "build-adjacency":
             for prim in prims:
                 _check_adjacency(doc, prim, findings)
@@ -107,27 +123,35 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
         else:
             continue
         checked.append(name)
-    health = [f for prim in prims for f in _health(prim)]
+    for prim in prims:
+        _check_layer_starts(prim, strict, findings)
+    health, zero_points = _scene_health(doc, against is not None)
     totals = _totals(health)
     baked_totals = None
     if against is not None:
-        baked_totals = _totals([f for prim in against.primitives() if "POSITION" in prim.attributes
-                                and prim.vertex_count > 0 for f in _health(prim)])
+        baked_health, baked_zero = _scene_health(against, True)
+        baked_totals = _totals(baked_health)
+        new_zero = _new_positions(zero_points, baked_zero, _match_radius(against))
     for finding in health:
         origin, message = "unknown", finding.message
-        if baked_totals is not None and totals[finding.problem] > baked_totals[finding.problem]:
+        if baked_totals is not None and finding.problem == "zero_normals":
+            new = new_zero.get(finding.where, 0)
+            origin = "downstream" if new else "input"
+            message += (f" ({new} position(s) where the baked file had no zero NORMAL: a later tool made them)" if new
+                        else " (already in the baked file, at the same positions)")
+        elif baked_totals is not None and totals[finding.problem] > baked_totals[finding.problem]:
             origin = "downstream"
             message += f" (the baked file had {baked_totals[finding.problem]} in all: a later tool made them)"
         elif baked_totals is not None:
             origin, message = "input", message + " (already in the baked file)"
-        findings.append(dataclasses.replace(finding, message=message, origin=origin,
-                                            fails=strict or origin == "downstream"))
+        findings.append(dataclasses.replace(finding, message=message, origin=origin, fails=strict or (
+            origin == "downstream" or finding.problem in NEVER_INTENDED)))
     compared = None
     if against is not None:
-        plans = [_plan(s) for s in (against.recorded_steps() or steps) if s.get("name") == "bake-outline-normals"]
-        if not plans:  # its records still serve when a tool dropped this file's; but say nothing was compared
+        bakes = [s for s in (against.recorded_steps() or steps) if s.get("name") == "bake-outline-normals"]
+        if not bakes:  # its records still serve when a tool dropped this file's; but say nothing was compared
             notes.append("the --against file records no bake-outline-normals: no outline normals were compared")
-        compared = [_compare(doc, against, plan, tolerance, findings) for plan in plans]
+        compared = [_compare(doc, against, _plan(s), _compensated(s), tolerance, findings) for s in bakes]
     return {
         "file": str(doc.source) if doc.source else None,
         "steps": names,
@@ -151,6 +175,11 @@ def _plan(step: dict[str, Any]) -> Any:
         return plan_of(Options(**options))
     except (TypeError, ToonprepError) as err:
         raise ToonprepError(f"the recorded bake-outline-normals options cannot be read: {err}") from None
+
+
+def _compensated(step: dict[str, Any]) -> bool:
+    """Whether a recorded bake-outline-normals stored ``compensate`` width factors (lengths in [1, clamp])."""
+    return (step.get("options") or {}).get("compensate") is True
 
 
 def _find(prim: Primitive, channel: str) -> str | None:
@@ -184,7 +213,7 @@ def decode_directions(values: np.ndarray, plan: Any) -> np.ndarray:
     return octahedral_decode(np.clip(codes, -1.0, 1.0)).astype(np.float64)
 
 
-def _check_outline(prim: Primitive, plan: Any, later_edit: str | None, findings: list[Finding],
+def _check_outline(prim: Primitive, plan: Any, compensate: bool, later_edit: str | None, findings: list[Finding],
                    notes: list[str]) -> None:
     channel = _channel_of(prim, plan)
     name = _find(prim, channel)
@@ -199,11 +228,23 @@ def _check_outline(prim: Primitive, plan: Any, later_edit: str | None, findings:
                                 "(rescaled or quantized with a texture transform?): no longer outline normals"))
     else:
         lengths = np.linalg.norm(decode_directions(values, plan), axis=1)
-        bad = ~np.isfinite(lengths) | (np.abs(lengths - 1.0) > UNIT_TOLERANCE)
-        if bad.any():
-            worst = float(np.nanmax(np.abs(np.where(np.isfinite(lengths), lengths, 0.0) - 1.0)))
-            findings.append(Finding("loss", prim.label, f"{name}: {int(bad.sum())} of {len(bad)} rows do not decode "
-                                    f"to unit vectors (length off by up to {worst:.3f})"))
+        finite = np.isfinite(lengths)
+        nan = f", {int((~finite).sum())} of them NaN or infinite" if not finite.all() else ""
+        if compensate:  # the length is the width factor, 1..clamp (docs/commands/bake-outline-normals.md)
+            from .steps.bake_outline_normals import COMPENSATE_CLAMP
+
+            bad = ~finite | (lengths < 1.0 - UNIT_TOLERANCE) | (lengths > COMPENSATE_CLAMP * (1.0 + UNIT_TOLERANCE))
+            if bad.any():
+                kept = lengths[finite]
+                span = f"lengths {kept.min():.3f} to {kept.max():.3f}" if kept.size else "no finite row"
+                findings.append(Finding("loss", prim.label, f"{name}: {int(bad.sum())} of {len(bad)} rows are "
+                                        f"outside the compensated widths [1, {COMPENSATE_CLAMP:g}] ({span}{nan})"))
+        else:
+            bad = ~finite | (np.abs(lengths - 1.0) > UNIT_TOLERANCE)
+            if bad.any():
+                worst = float(np.max(np.abs(np.where(finite, lengths, 1.0) - 1.0)))
+                findings.append(Finding("loss", prim.label, f"{name}: {int(bad.sum())} of {len(bad)} rows do not "
+                                        f"decode to unit vectors (length off by up to {worst:.3f}{nan})"))
     if plan.space == "tangent":
         if "TANGENT" not in prim.attributes:
             findings.append(Finding("loss", prim.label, f"TANGENT is gone: the tangent-space outline normals in "
@@ -230,6 +271,59 @@ def _check_adjacency(doc: Document, prim: Primitive, findings: list[Finding]) ->
     ):
         findings.append(Finding("loss", prim.label, f"the adjacency buffer (accessor {record['accessor']}) no longer "
                                 f"matches the index buffer (re-indexed after build-adjacency): rerun it"))
+
+
+# ------------------------------------------------------------------------------------------------ masks, layers
+MASK_TOLERANCE = 0.01  # a baked mask component survives re-quantization to unorm8 within this
+
+
+def _check_masks(doc: Document, prim: Primitive, painted: bool, findings: list[Finding]) -> None:
+    """bake-masks' record (``extras.toonprep.masks``) is there and names an accessor, its COLOR set is still there,
+    and, where the record's accessor still has one row per vertex and no paint ran since, the set's masked
+    components hold what was baked (within :data:`MASK_TOLERANCE`) and are finite."""
+    from .steps.bake_masks import _rgba  # a COLOR set as (n, 4), VEC3 with alpha 1, as bake-masks reads it
+    from .steps.channel_safety import MASKS_RECORD, masks_record, toonprep_entry
+
+    record = masks_record(prim)
+    if record is None:
+        damaged = "damaged" if toonprep_entry(prim, MASKS_RECORD) is not None else "gone"
+        findings.append(Finding("loss", prim.label, f"bake-masks' record (extras.toonprep.masks) is {damaged}"))
+        return
+    channel, components = record["channel"], [c for c in record["components"] if c in "rgba"]
+    if channel not in prim.attributes:
+        findings.append(Finding("loss", prim.label, f"{channel} (bake-masks' masks) is gone"))
+        return
+    columns = ["rgba".index(c) for c in components]
+    current = _rgba(prim.attribute(channel), prim.vertex_count)[:, columns]
+    if not np.isfinite(current).all():
+        findings.append(Finding("loss", prim.label, f"{channel}: {int((~np.isfinite(current)).any(axis=1).sum())} "
+                                f"rows of bake-masks' masks ({''.join(components)}) are NaN or infinite"))
+        return
+    baked_json = doc.json["accessors"][record["accessor"]]
+    if painted or baked_json.get("count") != prim.vertex_count or baked_json.get("type") not in ("VEC3", "VEC4"):
+        return  # painted since, or the record's accessor no longer lines up with the vertices: cannot tell
+    then = _rgba(doc.read_accessor(record["accessor"]), prim.vertex_count)[:, columns]
+    differ = (np.abs(current - then) > MASK_TOLERANCE).any(axis=1)
+    if differ.any():
+        findings.append(Finding("loss", prim.label, f"{channel}: bake-masks' masks ({''.join(components)}) differ "
+                                f"from what was baked (accessor {record['accessor']}) at {int(differ.sum())} of "
+                                f"{len(differ)} vertices (up to {np.abs(current - then).max():.3f}): changed by a "
+                                "later tool, or the record no longer names the baked values"))
+
+
+def _check_layer_starts(prim: Primitive, strict: bool, findings: list[Finding]) -> None:
+    """Every normal layer recorded in the primitive still has its start attribute (``_TOONPREP_NORMAL_START_k``;
+    gltfpack drops them and keeps the records). A lost start is recoverable, so it warns (``strict``: fails)."""
+    from .steps.normal_layers import _dropped  # the rule normal_layers itself adopts dropped starts by
+
+    extras = prim.json.get("extras")
+    entries = extras.get("toonprep") if isinstance(extras, dict) else None
+    for key, entry in (entries.items() if isinstance(entries, dict) else ()):
+        if _dropped(prim, key, entry):
+            findings.append(Finding("layer", prim.label, f"normal layer {key!r} lost its start ({entry['attribute']} "
+                                    "is gone, a later tool dropped it): recoverable only by rerunning it from the "
+                                    "current NORMAL, which then stacks on the edits above it instead of replacing "
+                                    "its own", fails=strict))
 
 
 # ------------------------------------------------------------------------------------------------ edges, ramp
@@ -260,16 +354,33 @@ def _check_ramp(doc: Document, step: dict[str, Any], findings: list[Finding]) ->
 
 
 # ------------------------------------------------------------------------------------------------ health
-def _health(prim: Primitive) -> list[Finding]:
-    """The health findings of one primitive (origin not yet known)."""
+def _scene_health(doc: Document, where: bool) -> tuple[list[Finding], dict[str, np.ndarray]]:
+    """The health findings of every drawn triangle primitive (origin not yet known), and (``where``) by primitive
+    label the world positions of its zero NORMAL rows (to tell with ``against`` whether they are new)."""
+    findings, zero_points = [], {}
+    for prim, points in (_scene_points(doc) if where else [(p, None) for p in _drawn(doc)]):
+        found, zero = _health(prim)
+        findings += found
+        if zero.any() and points is not None:
+            zero_points[prim.label] = points[zero]
+    return findings, zero_points
+
+
+def _health(prim: Primitive) -> tuple[list[Finding], np.ndarray]:
+    """The health findings of one primitive (origin not yet known), and which rows have a zero NORMAL."""
     findings = []
+    zero = np.zeros(prim.vertex_count, bool)
     normals = prim.normals
     if normals is not None:
         lengths = np.linalg.norm(normals.astype(np.float64), axis=1)
-        bad = ~np.isfinite(lengths) | (lengths < 1e-6)
-        if bad.any():
-            findings.append(Finding("health", prim.label, f"{int(bad.sum())} NORMAL rows are zero or NaN",
-                                    "zero_normals", int(bad.sum())))
+        nan = ~np.isfinite(lengths)
+        zero = ~nan & (lengths < 1e-6)
+        if zero.any():
+            findings.append(Finding("health", prim.label, f"{int(zero.sum())} NORMAL rows are zero",
+                                    "zero_normals", int(zero.sum())))
+        if nan.any():
+            findings.append(Finding("health", prim.label, f"{int(nan.sum())} NORMAL rows are NaN or infinite",
+                                    "nan_normals", int(nan.sum())))
     triangles = prim.triangles
     points = prim.attribute("POSITION").astype(np.float64).reshape(prim.vertex_count, -1)
     bad_points = int((~np.isfinite(points)).any(axis=1).sum())
@@ -285,7 +396,21 @@ def _health(prim: Primitive) -> list[Finding]:
     if degenerate:
         findings.append(Finding("health", prim.label, f"{degenerate} degenerate triangles (repeated index or zero "
                                 "area)", "degenerate_triangles", degenerate))
-    return findings
+    return findings, zero
+
+
+def _new_positions(points: dict[str, np.ndarray], baked: dict[str, np.ndarray], radius: float) -> dict[str, int]:
+    """By primitive label: how many distinct positions of ``points`` have no ``baked`` point within ``radius`` (a
+    tool that unwelds or splits a vertex copies its row, not its position, so it is not counted again)."""
+    from scipy.spatial import cKDTree
+
+    base = np.concatenate(list(baked.values())) if baked else np.zeros((0, 3))
+    tree = cKDTree(base) if len(base) else None
+    new = {}
+    for label, p in points.items():
+        alone = p if tree is None else p[np.isinf(tree.query(p, distance_upper_bound=radius)[0])]
+        new[label] = len(np.unique(np.round(alone / radius), axis=0)) if len(alone) else 0
+    return new
 
 
 def _totals(findings: list[Finding]) -> dict[str, int]:
@@ -294,22 +419,49 @@ def _totals(findings: list[Finding]) -> dict[str, int]:
 
 
 # ------------------------------------------------------------------------------------------------ against
-def _world_channel(doc: Document, plan: Any) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """(world positions, directions, labels of primitives without the channel) of every drawn primitive."""
-    points, directions, missing = [], [], []
+def _worlds(doc: Document) -> dict[int, np.ndarray]:
+    """Mesh index -> the world (skinned: bind-pose) matrix of its first instance."""
     by_mesh: dict[int, np.ndarray] = {}
     for instance in mesh_instances(doc):
         by_mesh.setdefault(instance.mesh, instance.world)
-    for prim in doc.primitives():
-        if "POSITION" not in prim.attributes or not prim.vertex_count:
-            continue
+    return by_mesh
+
+
+def _drawn(doc: Document) -> list[Primitive]:
+    """The triangle primitives with vertices."""
+    return [p for p in doc.primitives() if "POSITION" in p.attributes and p.vertex_count > 0]
+
+
+def _scene_points(doc: Document) -> list[tuple[Primitive, np.ndarray]]:
+    """Every drawn triangle primitive with its world positions (NaN and infinity as 0)."""
+    by_mesh, found = _worlds(doc), []
+    for prim in _drawn(doc):
+        world = by_mesh.get(prim.mesh_index, np.eye(4))
+        points = np.nan_to_num(prim.attribute("POSITION").astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        found.append((prim, points @ world[:3, :3].T + world[:3, 3]))
+    return found
+
+
+def _match_radius(doc: Document) -> float:
+    """Positions within this are the same vertex: :data:`MATCH_FRACTION` of the scene's extent."""
+    points = [p for _, p in _scene_points(doc)]
+    extent = float(np.ptp(np.concatenate(points), axis=0).max()) if points else 0.0
+    return MATCH_FRACTION * (extent or 1.0)
+
+
+def _world_channel(doc: Document, plan: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(world positions, unit directions, decoded lengths in the channel's space, labels of primitives without
+    the channel) of every drawn primitive."""
+    points, directions, lengths, missing = [], [], [], []
+    by_mesh = _worlds(doc)
+    for prim, p in _scene_points(doc):
         name = _find(prim, _channel_of(prim, plan))
         if name is None:
             missing.append(prim.label)
             continue
         world = by_mesh.get(prim.mesh_index, np.eye(4))
-        p = np.nan_to_num(prim.attribute("POSITION").astype(np.float64)) @ world[:3, :3].T + world[:3, 3]
         d = decode_directions(prim.attribute(name), plan)
+        stored = np.linalg.norm(d, axis=1)
         if plan.space == "tangent":  # as a shader decodes it, so a changed NORMAL/TANGENT frame shows too
             if prim.normals is None or "TANGENT" not in prim.attributes:
                 continue  # the per-primitive check says the frame is gone
@@ -318,27 +470,34 @@ def _world_channel(doc: Document, plan: Any) -> tuple[np.ndarray, np.ndarray, li
         length = np.linalg.norm(d, axis=1, keepdims=True)
         points.append(p)
         directions.append(d / np.where(length > 0, length, 1.0))
+        lengths.append(stored)
     if not points:
-        return np.zeros((0, 3)), np.zeros((0, 3)), missing
-    return np.concatenate(points), np.concatenate(directions), missing
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), missing
+    return np.concatenate(points), np.concatenate(directions), np.concatenate(lengths), missing
 
 
-def _compare(doc: Document, against: Document, plan: Any, tolerance: float, findings: list[Finding]) -> dict:
+def _compare(doc: Document, against: Document, plan: Any, compensate: bool, tolerance: float,
+             findings: list[Finding]) -> dict:
     """Match every vertex of ``against`` by world position and compare the outline normals (both ways: each baked
-    vertex needs a checked vertex near it holding its direction, and each checked vertex a baked one)."""
-    base_points, base_dirs, _ = _world_channel(against, plan)
-    points, dirs, missing = _world_channel(doc, plan)
+    vertex needs a checked vertex near it holding its direction, and each checked vertex a baked one); a
+    ``compensate`` bake's lengths (width factors) too: a baked vertex needs a checked one within
+    :data:`UNIT_TOLERANCE` of its length, relatively."""
+    base_points, base_dirs, base_lengths, _ = _world_channel(against, plan)
+    points, dirs, lengths, missing = _world_channel(doc, plan)
     summary = {"channel": plan.channel, "vertices": len(base_points), "unmatched": 0, "differing": 0,
                "max_angle_deg": 0.0}
+    if compensate:
+        summary.update(lengths_differing=0, lengths_lost=0)
     if not len(base_points):
         return summary
     if not len(points):  # the per-primitive check already says the channel is gone
         summary["unmatched"] = len(base_points)
         return summary
-    extent = float(np.ptp(base_points, axis=0).max()) or 1.0
-    radius = MATCH_FRACTION * extent
-    counts, best = _best_angles(base_points, base_dirs, points, dirs, radius)
-    back_counts, back = _best_angles(points, dirs, base_points, base_dirs, radius)  # each checked vertex, too
+    radius = _match_radius(against)
+    owner, flat, counts = _pairs(base_points, points, radius)
+    back_owner, back_flat, back_counts = _pairs(points, base_points, radius)  # each checked vertex, too
+    best = _smallest(len(base_points), owner, _angles(base_dirs[owner], dirs[flat]))
+    back = _smallest(len(points), back_owner, _angles(dirs[back_owner], base_dirs[back_flat]))
     unmatched = int((counts == 0).sum())
     differing = int(((counts > 0) & (best > tolerance)).sum()) + int(((back_counts > 0) & (back > tolerance)).sum())
     matched = np.concatenate([best[counts > 0], back[back_counts > 0]])
@@ -351,21 +510,52 @@ def _compare(doc: Document, against: Document, plan: Any, tolerance: float, find
         findings.append(Finding("loss", "file", f"{plan.channel}: {differing} vertices differ "
                                 f"from the baked outline normal by more than {tolerance}° (up to "
                                 f"{summary['max_angle_deg']}°)"))
+    if compensate:
+        _compare_lengths(plan, base_lengths, lengths, owner, flat, counts, summary, findings)
     return summary
 
 
-def _best_angles(points: np.ndarray, dirs: np.ndarray, other_points: np.ndarray, other_dirs: np.ndarray,
-                 radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """For each point: how many ``other_points`` lie within ``radius``, and the smallest angle (degrees) between
-    its direction and theirs (inf where none)."""
+def _compare_lengths(plan: Any, base: np.ndarray, lengths: np.ndarray, owner: np.ndarray, flat: np.ndarray,
+                     counts: np.ndarray, summary: dict, findings: list[Finding]) -> None:
+    """A compensated bake: each matched baked vertex needs a checked vertex whose length (width factor) is within
+    :data:`UNIT_TOLERANCE` of its own, relatively; those whose baked length was above 1 and whose every match
+    now decodes to about 1 are *lost* (a tool normalised the channel)."""
+    matched = np.nan_to_num(lengths[flat], nan=np.inf)
+    error = _smallest(len(base), owner, np.abs(matched - base[owner]) / np.maximum(base[owner], 1e-12))
+    longest = np.full(len(base), -np.inf)
+    np.maximum.at(longest, owner, np.nan_to_num(lengths[flat], nan=-np.inf))
+    differing = (counts > 0) & (error > UNIT_TOLERANCE)
+    widened = base > 1.0 + UNIT_TOLERANCE
+    lost = differing & widened & (np.abs(longest - 1.0) <= UNIT_TOLERANCE)
+    summary.update(lengths_differing=int(differing.sum()), lengths_lost=int(lost.sum()))
+    if lost.any():
+        findings.append(Finding("loss", "file", f"{plan.channel}: {int(lost.sum())} of {int(widened.sum())} "
+                                "baked vertices with a compensated width above 1 now decode to length 1 (a later "
+                                "tool normalised the channel): the --compensate widths are lost"))
+    elif differing.any():
+        findings.append(Finding("loss", "file", f"{plan.channel}: {int(differing.sum())} vertices' compensated "
+                                f"widths (lengths) differ from the baked ones by more than {UNIT_TOLERANCE:.0%}"))
+
+
+def _pairs(points: np.ndarray, other_points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (point, other point) within ``radius`` of each other, as (owner indices into ``points``, indices into
+    ``other_points``), and for each point how many it has."""
     from scipy.spatial import cKDTree
 
     candidates = cKDTree(other_points).query_ball_point(points, radius)
     counts = np.fromiter((len(c) for c in candidates), dtype=np.int64, count=len(points))
-    best = np.full(len(points), np.inf)
-    if counts.sum():
-        flat = np.concatenate([np.asarray(c, dtype=np.int64) for c in candidates if c])
-        owner = np.repeat(np.arange(len(points)), counts)
-        cosine = np.clip(np.einsum("ij,ij->i", other_dirs[flat], dirs[owner]), -1.0, 1.0)
-        np.minimum.at(best, owner, np.degrees(np.arccos(cosine)))
-    return counts, best
+    flat = np.concatenate([np.asarray(c, dtype=np.int64) for c in candidates if c]) if counts.sum() else \
+        np.zeros(0, np.int64)
+    return np.repeat(np.arange(len(points)), counts), flat, counts
+
+
+def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles in degrees between the unit rows of ``a`` and ``b``."""
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)))
+
+
+def _smallest(n: int, owner: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """For each of ``n`` owners the smallest of its ``values`` (inf where it has none)."""
+    best = np.full(n, np.inf)
+    np.minimum.at(best, owner, values)
+    return best

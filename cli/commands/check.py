@@ -17,6 +17,9 @@ toonprep check build/hero.glb --json > check.json
 toonprep check build/hero.glb --strict        # mesh health findings (degenerate triangles, ...) fail too
 """
 
+#: Why a finding that does not fail is only a warning, by its kind.
+WHY_WARNED = {"health": "mesh health, not a toon channel", "layer": "recoverable, not a toon channel"}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="FILE", type=Path, help="glTF file to check (.glb/.gltf)")
@@ -45,12 +48,14 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     for finding in report["findings"]:  # the result itself: printed even with --quiet (stderr under --json)
         if finding["fails"]:
             print(finding["line"], file=sys.stderr if args.json else sys.stdout)
-    for finding in report["findings"]:  # mesh health that does not fail: a warning (not with --quiet)
+    for finding in report["findings"]:  # mesh health or a lost layer start that does not fail: a warning
         if not finding["fails"]:
-            ui.warn(f"{finding['line']} [mesh health, not a toon channel: --strict fails on it]")
+            ui.warn(f"{finding['line']} [{WHY_WARNED.get(finding['kind'], 'warning')}: --strict fails on it]")
     if report["ok"]:
-        warned = sum(not f["fails"] for f in report["findings"])
-        also = f"; {warned} mesh health warning(s)" if warned else ""
+        health = sum(not f["fails"] and f["kind"] == "health" for f in report["findings"])
+        layers = sum(not f["fails"] and f["kind"] == "layer" for f in report["findings"])
+        also = (f"; {health} mesh health warning(s)" if health else "") + (
+            f"; {layers} lost normal-layer start(s)" if layers else "")
         ui.info(f"{args.input.name}: every recorded channel survived "
                 f"({', '.join(report['checked']) or 'no steps'}){also}")
     if report["compared"] == []:
