@@ -245,6 +245,65 @@ def case_glTF_1(tmp_path):
     return tmp_path / "x.gltf", "unsupported glTF version '1.0'"
 
 
+# toonprep's own records (primitive.extras.toonprep) are read like any other reference: an accessor an entry names
+# that is missing, negative or not an index is refused on load, before any step (was KeyError: internal error).
+def _with_record(tmp_path, key, entry):
+    gltf, binary = _cube_parts()
+    gltf["meshes"][0]["primitives"][0]["extras"] = {"toonprep": {key: entry}}
+    return _glb(tmp_path, gltf, binary)
+
+
+def case_record_masks_accessor_missing(tmp_path):
+    entry = {"channel": "COLOR_0", "components": "r", "offset": "r", "accessor": 999}
+    return _with_record(tmp_path, "masks", entry), "toonprep record 'masks' names accessor 999, which does not exist"
+
+
+def case_record_masks_accessor_negative(tmp_path):
+    entry = {"channel": "COLOR_0", "components": "r", "offset": "r", "accessor": -1}
+    return _with_record(tmp_path, "masks", entry), "toonprep record 'masks' names accessor -1, which does not exist"
+
+
+def case_record_masks_accessor_bool(tmp_path):
+    entry = {"channel": "COLOR_0", "components": "r", "offset": "r", "accessor": True}
+    return _with_record(tmp_path, "masks", entry), "toonprep record 'masks': accessor must be an index, not True"
+
+
+def case_record_masks_original_missing(tmp_path):
+    entry = {"accessor": 999, "channel": "COLOR_0", "position": 2}
+    return (_with_record(tmp_path, "masks.original.COLOR_0", entry),
+            "toonprep record 'masks.original.COLOR_0' names accessor 999")
+
+
+def case_record_outline_original_string(tmp_path):
+    entry = {"accessor": "x", "channel": "COLOR_0", "position": 2}
+    return (_with_record(tmp_path, "outline_normals.original.COLOR_0", entry),
+            "toonprep record 'outline_normals.original.COLOR_0': accessor must be an index, not 'x'")
+
+
+def case_record_adjacency_missing(tmp_path):
+    return (_with_record(tmp_path, "adjacency", {"accessor": 50}),
+            "toonprep record 'adjacency' names accessor 50, which does not exist")
+
+
+def case_record_outline_channels_not_names(tmp_path):  # found by test_gltf_fuzz: was a TypeError in a warning
+    entry = {"channels": ["TANGENT", 999], "space": "tangent", "encoding": "unorm8", "scope": "mesh"}
+    return (_with_record(tmp_path, "outline_normals", entry),
+            "toonprep record 'outline_normals': channels must be a list of attribute names")
+
+
+def case_record_old_form_layer_missing(tmp_path):  # a normal layer as older versions wrote it: its start accessor
+    return (_with_record(tmp_path, "transfer-normals", {"accessor": 999, "layer": 0}),
+            "toonprep record 'transfer-normals' names accessor 999, which does not exist")
+
+
+def case_record_layer_start_not_vec3(tmp_path):  # the start attribute of a normal layer naming the SCALAR indices
+    gltf, binary = _cube_parts()
+    prim = gltf["meshes"][0]["primitives"][0]
+    prim["attributes"]["_TOONPREP_NORMAL_START_0"] = prim["indices"]
+    prim["extras"] = {"toonprep": {"edit-normals": {"attribute": "_TOONPREP_NORMAL_START_0", "layer": 0}}}
+    return _glb(tmp_path, gltf, binary), f"_TOONPREP_NORMAL_START_0 must be VEC3, accessor {prim['indices']} is not"
+
+
 CASES = [value for name, value in sorted(globals().items()) if name.startswith("case_")]
 
 

@@ -228,6 +228,75 @@ def test_fuzzed_files_through_every_command_fail_in_one_line(seed, rng_seed, edi
         assert status == 0 or (status == 1 and argv[0] == "check"), (argv[0], status, err.getvalue())
 
 
+def _run_one_line(argv: list[str], out) -> None:
+    """``argv`` succeeds, or fails with exit 2, one ``toonprep: error:`` line, no traceback and no output file."""
+    err, text = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(text):
+        status = main(argv)
+    lines = [line for line in err.getvalue().splitlines() if not line.startswith(("toonprep: warning: ",
+                                                                                    "toonprep: compiling"))]
+    assert "internal error" not in err.getvalue() and "Traceback" not in err.getvalue(), (argv[0], err.getvalue())
+    if status == 2:
+        assert len(lines) == 1 and lines[0].startswith("toonprep: error: "), (argv[0], err.getvalue())
+        assert not out.exists() or not [p for p in out.rglob("*") if p.is_file()], argv[0]
+    else:
+        assert status == 0 or (status == 1 and argv[0] == "check"), (argv[0], status, err.getvalue())
+
+
+_RECORDED: list[tuple[dict, bytes]] = []
+
+
+def _recorded_parts(tmp_path_factory) -> tuple[dict, bytes]:
+    """The cube after the steps that keep records (outline normals with a kept original, masks, two normal layers,
+    adjacency): every kind of ``extras.toonprep`` entry that names accessors. Made once."""
+    import meshes
+
+    if not _RECORDED:
+        folder = tmp_path_factory.mktemp("recorded")
+        path = folder / "r.glb"
+        meshes.cube_document().save(path)
+        for argv in (["bake-outline-normals", "{P}", "--preset", "liltoon"],
+                     ["bake-masks", "{P}", "--outline-width", "curvature"],
+                     ["transfer-normals", "{P}", "--proxy", "sphere", "--factor", "0.5"],
+                     ["edit-normals", "{P}", "smooth", "1"], ["build-adjacency", "{P}"]):
+            assert main([part.format(P=path) for part in argv] + ["--in-place", "-q"]) == 0, argv
+        _RECORDED.append(container.parse_glb(path.read_bytes()))
+    return _RECORDED[0]
+
+
+#: What a hand edit or another tool leaves in a toonprep record: indices out of range, negative, of the wrong type.
+RECORD_VALUES = [-1, 999, 2**40, True, False, None, "x", "COLOR_0", "_TOONPREP_NORMAL_START_9", 1.5, [], {}, [0], 0, 1]
+
+
+@settings(max_examples=COMMAND_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rng_seed=st.integers(0, 2**32 - 1), edits=st.integers(1, 3), command=st.integers(0, len(COMMAND_LINES) - 1))
+def test_mutated_toonprep_records_through_every_command_fail_in_one_line(rng_seed, edits, command, tmp_path_factory):
+    """A file whose toonprep records (``primitive.extras.toonprep``, and the start attributes its layers name) were
+    edited: every command succeeds or stops in one line, exit 2, no output; never an internal error."""
+    rng = random.Random(rng_seed)
+    gltf, binary = _recorded_parts(tmp_path_factory)
+    gltf = json.loads(json.dumps(gltf))
+    prim = gltf["meshes"][0]["primitives"][0]
+    for _ in range(edits):
+        sites = [("extras",) + p for p in _paths(prim["extras"]["toonprep"], ("toonprep",))][1:]
+        sites += [("attributes", name) for name in prim["attributes"] if name.startswith("_TOONPREP_")]
+        path = rng.choice(sites)
+        parent = prim
+        for key in path[:-1]:
+            parent = parent[key]
+        if isinstance(parent, dict) and rng.random() < 0.15:
+            del parent[path[-1]]
+        else:
+            parent[path[-1]] = json.loads(json.dumps(rng.choice(RECORD_VALUES)))  # a fresh copy: no cycles
+    folder = tmp_path_factory.mktemp("fuzzrecord")
+    source = folder / "f.glb"
+    source.write_bytes(container.build_glb(gltf, binary))
+    (folder / "strokes.json").write_text(EMPTY_STROKES)
+    out = folder / "out"
+    _run_one_line([part.format(IN=source, OUT=out, STROKES=folder / "strokes.json")
+                   for part in COMMAND_LINES[command]], out)
+
+
 def test_a_name_that_is_not_a_string_found_by_the_fuzzer(tmp_path):
     """Found by the test above: extract-edges named its meshes and nodes ``name + "_toonprep_edges"`` and stopped
     with an internal error on a file whose node name was a number. Names are now taken as text."""

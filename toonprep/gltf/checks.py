@@ -28,6 +28,7 @@ SEMANTIC_TYPES = {
     "COLOR_": ("VEC3", "VEC4"),
     "JOINTS_": ("VEC4",),
     "WEIGHTS_": ("VEC4",),
+    "_TOONPREP_NORMAL_START_": ("VEC3",),  # toonprep's own: the normals a normal layer starts from
 }
 
 
@@ -175,6 +176,30 @@ def _check_primitive(prim: dict[str, Any], where: str, counts: dict[str, int], a
         and all(_is_int(v) for v in draco["attributes"].values())
     ):
         raise ToonprepError(f"{where}: invalid KHR_draco_mesh_compression object")
+    _check_records(prim, where, counts)
+
+
+def _check_records(prim: dict[str, Any], where: str, counts: dict[str, int]) -> None:
+    """toonprep's own records (``extras.toonprep``): every ``accessor`` an entry names (the masks and adjacency
+    records, the kept ``*.original.*`` sets, old-form normal layers) exists (``null``: a layer whose start is
+    computed), and the outline record's ``channels`` are attribute names."""
+    extras = prim.get("extras")
+    records = extras.get("toonprep") if isinstance(extras, dict) else None
+    if not isinstance(records, dict):
+        return
+    outline = records.get("outline_normals")
+    if isinstance(outline, dict) and "channels" in outline and not (
+        isinstance(outline["channels"], list) and all(isinstance(c, str) for c in outline["channels"])
+    ):
+        raise ToonprepError(f"{where}: toonprep record 'outline_normals': channels must be a list of attribute names, "
+                            f"not {outline['channels']!r}")
+    for key, entry in records.items():
+        if isinstance(entry, dict) and "accessor" in entry and entry["accessor"] is not None:
+            index = entry["accessor"]
+            if not _is_int(index):
+                raise ToonprepError(f"{where}: toonprep record {key!r}: accessor must be an index, not {index!r}")
+            if not _is_index(index, counts["accessors"]):
+                raise ToonprepError(f"{where}: toonprep record {key!r} names accessor {index}, which does not exist")
 
 
 def _check_node(node: dict[str, Any], n: int, counts: dict[str, int]) -> None:

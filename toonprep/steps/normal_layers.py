@@ -113,7 +113,9 @@ def read_normals(prim: Primitive, accessor: int | None) -> np.ndarray:
     if accessor is None:
         return vertex_normals(prim.positions, prim.triangles)
     values = prim.doc.read_accessor(accessor).astype(np.float32)
-    require(values.shape == (prim.vertex_count, 3), f"{prim.label}: NORMAL must be VEC3 per vertex")
+    named = " and ".join(name for name, index in prim.attributes.items() if index == accessor) or "the start normals"
+    require(values.shape == (prim.vertex_count, 3), f"{prim.label}: {named} (accessor {accessor}) must be VEC3 per "
+            "vertex")
     require(bool(np.isfinite(values).all()), f"{prim.label}: NORMAL contains NaN or infinite values")
     return values
 
