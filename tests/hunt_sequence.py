@@ -292,7 +292,12 @@ class Session:
         self.overwritten: set[str] = set()  # input channels a bake replaced with overwrite, until it moves away
         self.kept_alpha: list[tuple[tuple[int, int], str, float]] = []  # (primitive, COLOR_n, quantum) this step
         self.replaced: dict[str, Path] = {}  # channel the bake now in the file replaced -> snapshot before that
-        self.due_back: list[tuple[str, Path]] = []  # replaced channels this step must have put back
+        self.due_back: list[tuple[str, Path, tuple[Path, set[int]] | None]] = []  # replaced channels this step
+        # must have put back (and the components a later bake-masks re-baked there, as that re-bake left them)
+        #: replaced channel -> (snapshot after the last bake-masks re-bake into it, components it wrote): bake-masks
+        #: wrote the set before the outline bake took it, so the set that comes back holds the latest masks
+        self.latest_masks: dict[str, tuple[Path, set[int]]] = {}
+        self.latest_pending: tuple[str, set[int]] | None = None  # this step's re-bake (the snapshot comes after)
         self.bake_written: set[str] = set()  # channels the bakes in the file wrote (seen appearing, or targeted)
         self.masks: tuple[str, set[int]] | None = None  # (COLOR_N, components) of the bake-masks now in the file
         self.masks_before: Path | None = None  # the snapshot before the first bake-masks on that set
@@ -330,6 +335,10 @@ class Session:
         runs_before, stale_before = dict(self.normal_runs), set(self.stale)
         new, old = oracle.read_asset(after), oracle.read_asset(before)
         step_allowance = self._model(action, before)
+        if self.latest_pending is not None:
+            channel, components = self.latest_pending
+            self.latest_masks[channel] = (after, components | self.latest_masks.get(channel, (after, set()))[1])
+            self.latest_pending = None
         if action["step"] in (*NORMAL_STEPS, "paint") and _normals_changed(old, new):
             self.normal_edited = True
         if action["step"] == "bake-outline-normals":
@@ -344,8 +353,8 @@ class Session:
         if action["step"] in NORMAL_STEPS:
             self._check_rerun(where, action, old, new, runs_before, stale_before)
         self._check_twice(where, action, before, after, old, new)
-        for channel, snapshot in self.due_back:
-            self._check_restored(where, channel, oracle.read_asset(snapshot), new)
+        for channel, snapshot, latest in self.due_back:
+            self._check_restored(where, channel, oracle.read_asset(snapshot), new, latest)
         self.due_back = []
         for (m, p), channel, quantum in self.kept_alpha:
             before_alpha = oracle.primitive_content(old, m, p)["attributes"].get(channel)
@@ -418,6 +427,7 @@ class Session:
                     step.allow(semantic)
                     self.allowance.allow(semantic, None if component is None else {component})
                     self.replaced.pop(semantic, None)  # painted over the bake: what comes back is toonprep's call
+                    self.latest_masks.pop(semantic, None)
                     if component == 3:
                         self.widths.add(semantic)
                 else:
@@ -453,9 +463,14 @@ class Session:
         if previous is not None and previous[0] != channel:
             step.allow(previous[0])  # bake-masks' own set: it goes back to what it was
             if not self.masks_touched and self.masks_before is not None:
-                self.due_back.append((previous[0], self.masks_before))
+                self.due_back.append((previous[0], self.masks_before, None))
             if previous[0] in self.replaced and self.masks_before is not None:
                 self.replaced[previous[0]] = self.masks_before  # the outline bake keeps the set before the masks
+                self.latest_masks.pop(previous[0], None)  # (without them)
+        if channel and channel in self.replaced and channel in self.bake_written:
+            # a re-bake into the set the outline bake took after the masks: the set it keeps to put back gets the
+            # new masks (the live set shows them: the width in alpha, a component written with overwrite)
+            self.latest_pending = (channel, set(components))
             if self.masks_width and not self.masks_touched:
                 self.widths.discard(previous[0])  # the alpha goes back to what it was
         if previous is None or previous[0] != channel:
@@ -506,7 +521,7 @@ class Session:
         if options is not None and options.get("overwrite"):
             self.overwritten.add(channel)
         for replaced in [c for c in self.replaced if c != channel]:  # the bake moved away: C must come back
-            self.due_back.append((replaced, self.replaced.pop(replaced)))
+            self.due_back.append((replaced, self.replaced.pop(replaced), self.latest_masks.pop(replaced, None)))
         if channel and channel not in self.replaced and channel not in self.bake_written and any(
                 channel in prim.get("attributes", {}) for mesh in old.json.get("meshes", [])
                 for prim in mesh.get("primitives", [])):
@@ -557,14 +572,24 @@ class Session:
             for line in oracle.compare(old, new)[:3]:
                 self.problems.append(f"{where}: the command line and the API gave different results: {line}")
 
-    def _check_restored(self, where: str, channel: str, then: oracle.Asset, now: oracle.Asset) -> None:
-        """A channel a bake replaced (with overwrite, or one toonprep could reuse) is back as it was before."""
+    def _check_restored(self, where: str, channel: str, then: oracle.Asset, now: oracle.Asset,
+                        latest: tuple[Path, set[int]] | None = None) -> None:
+        """A channel a bake replaced (with overwrite, or one toonprep could reuse) is back as it was before; where
+        bake-masks re-baked into it under the bake (``latest``: the snapshot after that, the components it
+        wrote), those components are back as that re-bake left them (the latest masks, not the first)."""
+        rebaked = oracle.read_asset(latest[0]) if latest is not None else None
         for m, mesh in enumerate(then.json.get("meshes", [])):
             if oracle.is_owned(mesh):
                 continue
             for p in range(len(mesh["primitives"])):
                 was = oracle.primitive_content(then, m, p)["attributes"].get(channel)
                 back = oracle.primitive_content(now, m, p)["attributes"].get(channel)
+                if rebaked is not None and was is not None:
+                    masks = oracle.primitive_content(rebaked, m, p)["attributes"].get(channel)
+                    if masks is not None and masks.shape == was.shape:
+                        was = was.copy()
+                        for c in latest[1]:
+                            was[:, c] = masks[:, c]
                 if was is not None and not oracle.same(was, back):
                     state = "is gone" if back is None else f"differs: {oracle.describe(was, back)}"
                     self.problems.append(f"{where}: mesh {m} primitive {p}: {channel}, which the bake had replaced, "

@@ -249,3 +249,34 @@ def test_a_masks_rebake_under_the_outline_bake_is_the_one_that_stays(model, tmp_
     reports = validator.validate_many([model, *outputs])
     for path in outputs:
         assert validator.new_issues(reports[model], reports[path]) == [], path.name
+
+
+def rebake_sessions() -> dict[str, list[dict]]:
+    """The reviewer's sequences as data-loss-hunt actions: masks, the liltoon outline, a masks re-bake with another
+    width, then the outline moved (threejs) or removed, and the masks removed, in both orders."""
+    curvature = {"outline_width": "curvature", "rays": 8}
+    thickness = {"outline_width": "thickness", "rays": 8}
+    start = [{"step": "bake-masks", "options": curvature},
+             {"step": "bake-outline-normals", "options": {"preset": "liltoon"}},
+             {"step": "bake-masks", "options": thickness}]
+    return {
+        "retarget": start + [{"step": "bake-outline-normals", "options": {"preset": "threejs"}},
+                             {"step": "bake-masks", "options": thickness},
+                             {"step": "remove-bake"}, {"step": "remove-masks"}],
+        "outline-first": start + [{"step": "remove-bake"}, {"step": "remove-masks"}],
+        "masks-first": start + [{"step": "remove-masks"}, {"step": "remove-bake"}],
+    }
+
+
+@pytest.mark.parametrize("sequence", sorted(rebake_sessions()))
+def test_the_data_loss_hunt_checks_a_masks_rebake_under_the_outline(model, tmp_path, sequence):
+    """The hunt's model (tests/hunt_sequence.py) expects the set the outline bake puts back to hold the latest
+    masks, and every removal to give back the input: these sequences run clean (on the code before the fix the
+    hunt reports the curvature mask coming back and the set bake-masks added staying)."""
+    from hunt_sequence import run_actions
+
+    session = run_actions(model, tmp_path / "hunt", rebake_sessions()[sequence], replay=False)
+    assert session.outcomes == ["ok"] * len(session.outcomes), session.outcomes
+    assert session.problems == [], "\n".join(session.problems)
+    final = load(session.snapshots[-1])
+    assert final.primitives()[0].attributes.keys() == load(model).primitives()[0].attributes.keys()
