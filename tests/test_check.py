@@ -436,6 +436,12 @@ def test_bake_masks_record_channel_and_values_are_checked(models_dir, tmp_path):
     path = _bake(models_dir, tmp_path, [{"name": "bake-masks", "outline_width": "curvature"}], "Duck.glb")
     report = check_document(load(path), load(path))
     assert report["ok"] and report["checked"] == ["bake-masks"], report["findings"]
+    # an outline bake into the same set afterwards replaces the offset mask in r (the width in a stays): not a loss
+    both = _bake(models_dir, tmp_path, [{"name": "bake-masks", "outline_width": "curvature", "shadow_offset": "ao",
+                                         "rays": 8}, {"name": "bake-outline-normals", "target": "color"}],
+                 "Duck.glb", "both.glb")
+    report = check_document(load(both))
+    assert report["ok"] and report["checked"] == ["bake-masks", "bake-outline-normals"], report["findings"]
     doc = load(path)
     prim = doc.primitives()[0]
     colors = prim.attribute("COLOR_0").astype(np.float32)

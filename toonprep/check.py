@@ -107,8 +107,9 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
                 _check_outline(prim, plan, compensate, later_edit, findings, notes)
         elif name == "bake-masks":
             painted = "paint" in names[i + 1:]
+            outline = [_plan(s) for s in steps[i + 1:] if s.get("name") == "bake-outline-normals"]
             for prim in prims:
-                _check_masks(doc, prim, painted, findings)
+                _check_masks(doc, prim, painted, outline[-1] if outline else None, findings)
         elif name == "build-adjacency":
             for prim in prims:
                 _check_adjacency(doc, prim, findings)
@@ -277,12 +278,13 @@ def _check_adjacency(doc: Document, prim: Primitive, findings: list[Finding]) ->
 MASK_TOLERANCE = 0.01  # a baked mask component survives re-quantization to unorm8 within this
 
 
-def _check_masks(doc: Document, prim: Primitive, painted: bool, findings: list[Finding]) -> None:
+def _check_masks(doc: Document, prim: Primitive, painted: bool, outline: Any, findings: list[Finding]) -> None:
     """bake-masks' record (``extras.toonprep.masks``) is there and names an accessor, its COLOR set is still there,
     and, where the record's accessor still has one row per vertex and no paint ran since, the set's masked
-    components hold what was baked (within :data:`MASK_TOLERANCE`) and are finite."""
+    components hold what was baked (within :data:`MASK_TOLERANCE`) and are finite. ``outline``: the plan of a
+    bake-outline-normals after it, whose COLOR target replaces the masks it supersedes (those are not checked)."""
     from .steps.bake_masks import _rgba  # a COLOR set as (n, 4), VEC3 with alpha 1, as bake-masks reads it
-    from .steps.channel_safety import MASKS_RECORD, masks_record, toonprep_entry
+    from .steps.channel_safety import MASKS_RECORD, masks_record, outline_channels, superseded_masks, toonprep_entry
 
     record = masks_record(prim)
     if record is None:
@@ -290,6 +292,9 @@ def _check_masks(doc: Document, prim: Primitive, painted: bool, findings: list[F
         findings.append(Finding("loss", prim.label, f"bake-masks' record (extras.toonprep.masks) is {damaged}"))
         return
     channel, components = record["channel"], [c for c in record["components"] if c in "rgba"]
+    if outline is not None and outline.target == "color" and channel in outline_channels(prim):
+        gone = {record[mask] for mask in superseded_masks(prim, channel, outline.width is None)}
+        components = [c for c in components if c not in gone]
     if channel not in prim.attributes:
         findings.append(Finding("loss", prim.label, f"{channel} (bake-masks' masks) is gone"))
         return
