@@ -182,12 +182,11 @@ def masks_under_outline(prim: Primitive, channel: str) -> dict[str, Any] | None:
     the set as it was before the masks). Which bake came first: the order of their records in
     ``extras.toonprep`` (each step keeps its record's place when it re-bakes, and a record is added last). Returns
     the entry, or None (no such set, or bake-masks came second: its masks are then in the live set only)."""
-    owned = (prim.json.get("extras") or {}).get("toonprep")
     record = masks_record(prim)
     entry = toonprep_entry(prim, f"{OUTLINE_RECORD}.original.{channel}")
     if record is None or record["channel"] != channel or entry is None or channel not in outline_channels(prim):
         return None
-    keys = list(owned)
+    keys = list(prim.json["extras"]["toonprep"])  # both records are there (objects in extras.toonprep)
     if keys.index(MASKS_RECORD) > keys.index(OUTLINE_RECORD) or not isinstance(entry.get("accessor"), int):
         return None
     return entry if 0 <= entry["accessor"] < len(prim.doc.json.get("accessors", [])) else None
