@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 NAME = "check"
-SUMMARY = ("check that the toon channels recorded in a file survived later tools (exit 1, one line per loss; mesh "
-           "health a later tool did not cause is only reported)")
+SUMMARY = ("check that the toon channels recorded in a file survived later tools (exit 1, one line per loss; NaN "
+           "positions fail; other mesh health a later tool did not cause, and lost normal-layer starts, only warn)")
 EXAMPLES = """
 toonprep check build/hero.glb
 toonprep check build/hero.glb --against hero.toon.glb
@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="largest angle between checked and baked outline normals with --against (default 2)")
     parser.add_argument("--strict", action="store_true",
                         help="fail (exit 1) on every finding, also mesh health problems the file already had "
-                             "(degenerate triangles, zero normals) and those whose origin is unknown")
+                             "(degenerate triangles, zero normals), those whose origin is unknown, and lost "
+                             "normal-layer starts")
     parser.add_argument("--allow-external", action="store_true", help="allow URIs outside the asset's folder")
 
 
