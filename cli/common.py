@@ -178,6 +178,10 @@ def load_document(args: argparse.Namespace, ui: UI) -> Document:
         ui.hold()
         compression_of(args)  # a bad --compress/--quantize-normal is refused before any work
     doc = load(args.input, allow_outside=getattr(args, "allow_external", False))
+    if hasattr(args, "in_place"):  # a command that changes the file: a stale toonprep record stops it before any work
+        from toonprep.gltf.checks import check_records
+
+        check_records(doc.json)
     for note in doc.notes:
         ui.warn(note)
     return doc

@@ -333,7 +333,16 @@ def _one_error_line(command: str, status: int, captured) -> str:
     return lines[0]
 
 
-PAIRS = [(case, command) for case in CASES for command in COMMANDS if (case.__name__[5:], command) not in NOT_READ]
+#: A stale toonprep record is what a tool that prunes accessors leaves (gltfpack, glTF-Transform): the commands that
+#: only report or render read such a file (check says what was lost, test_check_downstream.py; preview and a proxy
+#: mesh need no record, preview's outlines stop in one line where they need the adjacency), as do the commands that
+#: pass the records through untouched (bake-ramp --embed adds a texture, view --export copies the model) and run (its
+#: step rewrites the record; a stale accessor record still stops its save); every other command refuses it on load.
+REPORTERS = ("inspect", "check", "check-against", "preview", "preview-compare", "transfer-normals-proxy", "run",
+             "bake-ramp-embed", "view-export")
+STALE_RECORDS = [case for case in CASES if case.__name__.startswith("case_record_") and "not_vec3" not in case.__name__]
+PAIRS = [(case, command) for case in CASES for command in COMMANDS if (case.__name__[5:], command) not in NOT_READ
+         and not (case in STALE_RECORDS and command in REPORTERS)]
 
 
 @pytest.mark.parametrize(("case", "command"), PAIRS, ids=[f"{c.__name__[5:]}-{m}" for c, m in PAIRS])
@@ -442,3 +451,17 @@ def test_write_is_atomic_when_interrupted(tmp_path, monkeypatch):
     assert target.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == ["out.glb"]
     assert np.all(np.isfinite(meshes.split_cube()[0]))
+
+
+@pytest.mark.parametrize("case", STALE_RECORDS, ids=[c.__name__[5:] for c in STALE_RECORDS])
+@pytest.mark.parametrize("command", REPORTERS)
+def test_a_stale_record_is_read_by_the_reporting_commands(case, command, tmp_path, capsys, helpers):
+    path, _ = case(tmp_path)
+    values = {"IN": str(path), "OUT": str(tmp_path), **{k: str(v) for k, v in helpers.items()}}
+    status = main([part.format(**values) for part in COMMANDS[command]])
+    captured = capsys.readouterr()
+    if command in ("inspect", "check", "check-against"):  # a report (check: 1 where it finds a loss), not a refusal
+        assert status in (0, 1) and "error" not in captured.err, captured.err
+    elif status != 0:
+        _one_error_line(command, status, captured)
+    assert "internal error" not in captured.err and "Traceback" not in captured.err, captured.err

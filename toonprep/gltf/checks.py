@@ -176,13 +176,24 @@ def _check_primitive(prim: dict[str, Any], where: str, counts: dict[str, int], a
         and all(_is_int(v) for v in draco["attributes"].values())
     ):
         raise ToonprepError(f"{where}: invalid KHR_draco_mesh_compression object")
-    _check_records(prim, where, counts)
 
 
-def _check_records(prim: dict[str, Any], where: str, counts: dict[str, int]) -> None:
-    """toonprep's own records (``extras.toonprep``): every ``accessor`` an entry names (the masks and adjacency
-    records, the kept ``*.original.*`` sets, old-form normal layers) exists (``null``: a layer whose start is
-    computed), and the outline record's ``channels`` are attribute names."""
+def check_records(gltf: dict[str, Any]) -> None:
+    """toonprep's own records (``primitive.extras.toonprep``): every ``accessor`` an entry names (the masks and
+    adjacency records, the kept ``*.original.*`` sets, old-form normal layers) exists (``null``: a layer whose start
+    is computed), and the outline record's ``channels`` are attribute names.
+
+    Not part of :func:`check_structure`: a file that went through a tool that prunes or renumbers accessors
+    (gltfpack, glTF-Transform) keeps stale records, and ``check``/``inspect`` must still read it to report that.
+    The commands that change a file check them on load (one error line before any work), and a save that renumbers
+    accessors checks them first (``Document._remove_accessors``): never a KeyError."""
+    count = len(gltf.get("accessors", []))
+    for m, mesh in enumerate(gltf.get("meshes", [])):
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            _check_records(prim, f"mesh {m} primitive {p}", count)
+
+
+def _check_records(prim: dict[str, Any], where: str, accessors: int) -> None:
     extras = prim.get("extras")
     records = extras.get("toonprep") if isinstance(extras, dict) else None
     if not isinstance(records, dict):
@@ -198,7 +209,7 @@ def _check_records(prim: dict[str, Any], where: str, counts: dict[str, int]) -> 
             index = entry["accessor"]
             if not _is_int(index):
                 raise ToonprepError(f"{where}: toonprep record {key!r}: accessor must be an index, not {index!r}")
-            if not _is_index(index, counts["accessors"]):
+            if not _is_index(index, accessors):
                 raise ToonprepError(f"{where}: toonprep record {key!r} names accessor {index}, which does not exist")
 
 

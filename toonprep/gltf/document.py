@@ -450,8 +450,13 @@ class Document:
         self.remove_buffer_views({i for i in self._owned if i not in used_views})
 
     def _remove_accessors(self, dead: set[int]) -> None:
+        """Delete accessors ``dead`` and renumber every reference; refused, before any change, where a toonprep record
+        names an accessor that does not exist (it could not be renumbered)."""
         if not dead:
             return
+        from .checks import check_records
+
+        check_records(self.json)
         mapping = index_compaction(len(self.json["accessors"]), dead)
         self.json["accessors"] = [a for i, a in enumerate(self.json["accessors"]) if i not in dead]
         for holder, key, value in list(_accessor_refs(self.json)):
