@@ -215,17 +215,7 @@ def test_fuzzed_files_through_every_command_fail_in_one_line(seed, rng_seed, edi
     (folder / "strokes.json").write_text(EMPTY_STROKES)
     out = folder / "out"
     argv = [part.format(IN=source, OUT=out, STROKES=folder / "strokes.json") for part in COMMAND_LINES[command]]
-    err, text = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(text):
-        status = main(argv)
-    lines = [line for line in err.getvalue().splitlines() if not line.startswith(("toonprep: warning: ",
-                                                                                    "toonprep: compiling"))]
-    assert "internal error" not in err.getvalue() and "Traceback" not in err.getvalue(), (argv[0], err.getvalue())
-    if status == 2:
-        assert len(lines) == 1 and lines[0].startswith("toonprep: error: "), (argv[0], err.getvalue())
-        assert not out.exists() or not [p for p in out.rglob("*") if p.is_file()], argv[0]
-    else:
-        assert status == 0 or (status == 1 and argv[0] == "check"), (argv[0], status, err.getvalue())
+    _run_one_line(argv, out)
 
 
 def _run_one_line(argv: list[str], out) -> None:
