@@ -130,6 +130,17 @@ def _paths(value, path=()):
         yield from _paths(child, path + (key,))
 
 
+def _edit(gltf: dict, path: tuple, rng: random.Random) -> None:
+    """One edit at ``path``: the entry deleted (a dict's, 15%) or replaced by one of REPLACEMENTS."""
+    parent = gltf
+    for key in path[:-1]:
+        parent = parent[key]
+    if isinstance(parent, dict) and rng.random() < 0.15:
+        del parent[path[-1]]
+    else:
+        parent[path[-1]] = rng.choice(REPLACEMENTS)
+
+
 @settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, len(PARTS) - 1), rng_seed=st.integers(0, 2**32 - 1), edits=st.integers(1, 4))
 def test_fuzz_structural_json_edits_only_raise_toonprep_errors(seed, rng_seed, edits, tmp_path_factory):
@@ -137,14 +148,7 @@ def test_fuzz_structural_json_edits_only_raise_toonprep_errors(seed, rng_seed, e
     gltf, binary = PARTS[seed]
     gltf = json.loads(json.dumps(gltf))
     for _ in range(edits):
-        path = rng.choice(list(_paths(gltf))[1:])
-        parent = gltf
-        for key in path[:-1]:
-            parent = parent[key]
-        if isinstance(parent, dict) and rng.random() < 0.15:
-            del parent[path[-1]]
-        else:
-            parent[path[-1]] = rng.choice(REPLACEMENTS)
+        _edit(gltf, rng.choice(list(_paths(gltf))[1:]), rng)
     target = tmp_path_factory.mktemp("fuzzedit") / "f.glb"
     target.write_bytes(container.build_glb(gltf, binary))
     try:
@@ -184,14 +188,7 @@ def _mutate(gltf: dict, rng: random.Random, edits: int) -> dict:
     for _ in range(edits):
         paths = list(_paths(gltf))[1:]
         deep = [p for p in paths if len(p) >= 3]
-        path = rng.choice(deep if deep and rng.random() < 0.8 else paths)
-        parent = gltf
-        for key in path[:-1]:
-            parent = parent[key]
-        if isinstance(parent, dict) and rng.random() < 0.15:
-            del parent[path[-1]]
-        else:
-            parent[path[-1]] = rng.choice(REPLACEMENTS)
+        _edit(gltf, rng.choice(deep if deep and rng.random() < 0.8 else paths), rng)
     return gltf
 
 
