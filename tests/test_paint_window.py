@@ -43,11 +43,16 @@ def paint_window(env, model: Path, *args: str) -> Window:
     return Window(env, ["paint", str(model), "--size", SIZE, *args], "toonprep paint", model.parent)
 
 
-def test_a_fast_stroke_autosaves_without_gaps_and_q_saves_what_replays(xserver, tmp_path):  # noqa: F811
-    model = tmp_path / "ball.glb"
+def recording_ball(folder: Path) -> tuple[Path, Path, Path, Path]:
+    """A sphere saved as ``folder/ball.glb``, and the paths a session on it writes: (model, output, --record file,
+    autosave)."""
+    model = folder / "ball.glb"
     sphere_document().save(model)
-    out, record = tmp_path / "ball.toon.glb", tmp_path / "ball.strokes.json"
-    recovery = tmp_path / "ball.toon.glb.paint-recovery.json"
+    return model, folder / "ball.toon.glb", folder / "ball.strokes.json", folder / "ball.toon.glb.paint-recovery.json"
+
+
+def test_a_fast_stroke_autosaves_without_gaps_and_q_saves_what_replays(xserver, tmp_path):  # noqa: F811
+    model, out, record, recovery = recording_ball(tmp_path)
     window = paint_window(xserver, model, "--radius", "0.25", "--strength", "1", "--direction", "1,0,0",
                           "--record", str(record))
     try:

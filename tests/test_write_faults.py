@@ -529,13 +529,9 @@ def test_the_paint_window_saves_its_output_and_record_together(xserver, tmp_path
     leaves the session unsaved, so ``q`` saves), and the record replays to the output's bytes."""
     import time
 
-    from test_paint import sphere_document
-    from test_paint_window import changed, paint_window, wait_for
+    from test_paint_window import changed, paint_window, recording_ball, wait_for
 
-    model = tmp_path / "ball.glb"
-    sphere_document().save(model)
-    out, record = tmp_path / "ball.toon.glb", tmp_path / "ball.strokes.json"
-    recovery = tmp_path / "ball.toon.glb.paint-recovery.json"
+    model, out, record, recovery = recording_ball(tmp_path)
     window = paint_window(xserver, model, "--radius", "0.3", "--strength", "1", "--direction", "1,0,0",
                           "--record", str(record))
     try:
@@ -564,13 +560,9 @@ def test_the_paint_window_saves_its_output_and_record_together(xserver, tmp_path
 def test_a_paint_window_that_cannot_save_on_close_says_so_and_keeps_the_strokes(xserver, tmp_path):  # noqa: F811
     """Closing saves; when that save fails the command ends with one error line and exit 2 (not a silent 0), writes
     nothing, and the autosaved strokes stay for --recover."""
-    from test_paint import sphere_document
-    from test_paint_window import paint_window, wait_for
+    from test_paint_window import paint_window, recording_ball, wait_for
 
-    model = tmp_path / "ball.glb"
-    sphere_document().save(model)
-    out, record = tmp_path / "ball.toon.glb", tmp_path / "ball.strokes.json"
-    recovery = tmp_path / "ball.toon.glb.paint-recovery.json"
+    model, out, record, recovery = recording_ball(tmp_path)
     window = paint_window(xserver, model, "--radius", "0.3", "--strength", "1", "--direction", "1,0,0",
                           "--record", str(record))
     try:
