@@ -17,6 +17,8 @@ For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped tha
 
 Normal layers, every primitive: a layer whose start attribute (``_TOONPREP_NORMAL_START_k``) a tool dropped is a
 ``layer`` finding: recoverable (by rerunning the layer from the current NORMAL), so it fails only with ``strict``.
+A toonprep record naming an accessor that is gone or is no longer the one it kept (a tool pruned or renumbered the
+accessors) is a ``record`` finding, likewise only failing with ``strict``.
 
 Health, every triangle primitive: zero or NaN NORMAL rows, NaN or infinite positions, degenerate triangles (a
 repeated index or zero area). NaN and infinity (:data:`NEVER_INTENDED`) always fail. The others are often the
@@ -56,8 +58,8 @@ MATCH_FRACTION = 1e-3  # position match radius, as a fraction of the scene's ext
 
 @dataclass(frozen=True)
 class Finding:
-    """One problem: ``kind`` is ``loss`` (a baked channel did not survive), ``health`` or ``layer`` (a normal layer
-    lost its start attribute); ``where`` names it.
+    """One problem: ``kind`` is ``loss`` (a baked channel did not survive), ``health``, ``layer`` (a normal layer
+    lost its start attribute) or ``record`` (a stale toonprep record); ``where`` names it.
 
     Health findings also say which ``problem`` (one of :data:`HEALTH`) and how many rows or triangles (``count``),
     and where it comes from (``origin``: ``input``, ``downstream`` or ``unknown``); ``fails``: whether it fails the
@@ -126,6 +128,7 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
         checked.append(name)
     for prim in prims:
         _check_layer_starts(prim, strict, findings)
+        _check_records(doc, prim, names, strict, findings)
     health, zero_points = _scene_health(doc, against is not None)
     totals = _totals(health)
     baked_totals = None
@@ -329,6 +332,21 @@ def _check_layer_starts(prim: Primitive, strict: bool, findings: list[Finding]) 
                                     "is gone, a later tool dropped it): recoverable only by rerunning it from the "
                                     "current NORMAL, which then stacks on the edits above it instead of replacing "
                                     "its own", fails=strict))
+
+
+def _check_records(doc: Document, prim: Primitive, steps: list[str], strict: bool, findings: list[Finding]) -> None:
+    """Every toonprep record of the primitive still names the accessor it kept (:func:`gltf.checks.stale_records`,
+    the rule the commands that change a file refuse it by). A stale record is a ``record`` finding: the channels may
+    have survived, but a rerun or removal of the step is refused, so it warns (``strict``: fails). The adjacency
+    record, and a masks record naming no accessor, are judged by their steps' checks (a loss) where recorded."""
+    from .gltf.checks import stale_records
+
+    for problem in stale_records(prim.json, doc.json.get("accessors", [])):
+        if (problem.key == "adjacency" and "build-adjacency" in steps) or (
+                problem.key == "masks" and problem.missing and "bake-masks" in steps):
+            continue
+        findings.append(Finding("record", prim.label, f"{problem.message} (the commands that change this file "
+                                "refuse it; rerun toonprep's steps before that tool)", fails=strict))
 
 
 # ------------------------------------------------------------------------------------------------ edges, ramp

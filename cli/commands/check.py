@@ -9,7 +9,8 @@ from typing import Any
 
 NAME = "check"
 SUMMARY = ("check that the toon channels recorded in a file survived later tools (exit 1, one line per loss; NaN "
-           "positions fail; other mesh health a later tool did not cause, and lost normal-layer starts, only warn)")
+           "positions fail; other mesh health a later tool did not cause, lost normal-layer starts and stale "
+           "records only warn)")
 EXAMPLES = """
 toonprep check build/hero.glb
 toonprep check build/hero.glb --against hero.toon.glb
@@ -18,7 +19,8 @@ toonprep check build/hero.glb --strict        # mesh health findings (degenerate
 """
 
 #: Why a finding that does not fail is only a warning, by its kind.
-WHY_WARNED = {"health": "mesh health, not a toon channel", "layer": "recoverable, not a toon channel"}
+WHY_WARNED = {"health": "mesh health, not a toon channel", "layer": "recoverable, not a toon channel",
+              "record": "a stale record, not a toon channel"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,8 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="largest angle between checked and baked outline normals with --against (default 2)")
     parser.add_argument("--strict", action="store_true",
                         help="fail (exit 1) on every finding, also mesh health problems the file already had "
-                             "(degenerate triangles, zero normals), those whose origin is unknown, and lost "
-                             "normal-layer starts")
+                             "(degenerate triangles, zero normals), those whose origin is unknown, lost "
+                             "normal-layer starts and stale toonprep records")
     parser.add_argument("--allow-external", action="store_true", help="allow URIs outside the asset's folder")
 
 
@@ -55,8 +57,10 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     if report["ok"]:
         health = sum(not f["fails"] and f["kind"] == "health" for f in report["findings"])
         layers = sum(not f["fails"] and f["kind"] == "layer" for f in report["findings"])
+        records = sum(not f["fails"] and f["kind"] == "record" for f in report["findings"])
         also = (f"; {health} mesh health warning(s)" if health else "") + (
-            f"; {layers} lost normal-layer start(s)" if layers else "")
+            f"; {layers} lost normal-layer start(s)" if layers else "") + (
+            f"; {records} stale toonprep record(s)" if records else "")
         ui.info(f"{args.input.name}: every recorded channel survived "
                 f"({', '.join(report['checked']) or 'no steps'}){also}")
     if report["compared"] == []:

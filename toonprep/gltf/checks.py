@@ -6,6 +6,7 @@ checked (references between objects, types of the fields used); the Khronos vali
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ToonprepError
@@ -179,38 +180,88 @@ def _check_primitive(prim: dict[str, Any], where: str, counts: dict[str, int], a
 
 
 def check_records(gltf: dict[str, Any]) -> None:
-    """toonprep's own records (``primitive.extras.toonprep``): every ``accessor`` an entry names (the masks and
-    adjacency records, the kept ``*.original.*`` sets, old-form normal layers) exists (``null``: a layer whose start
-    is computed), and the outline record's ``channels`` are attribute names.
+    """Raise the first of :func:`stale_records` (one error line naming the primitive and the record), if any.
 
     Not part of :func:`check_structure`: a file that went through a tool that prunes or renumbers accessors
     (gltfpack, glTF-Transform) keeps stale records, and ``check``/``inspect`` must still read it to report that.
     The commands that change a file check them on load (one error line before any work), and a save that renumbers
-    accessors checks them first (``Document._remove_accessors``): never a KeyError."""
-    count = len(gltf.get("accessors", []))
+    accessors checks them first (``Document._remove_accessors``): never a KeyError, and never a record followed to
+    an accessor that is not the one it names."""
     for m, mesh in enumerate(gltf.get("meshes", [])):
         for p, prim in enumerate(mesh.get("primitives", [])):
-            _check_records(prim, f"mesh {m} primitive {p}", count)
+            for problem in stale_records(prim, gltf.get("accessors", [])):
+                raise ToonprepError(f"mesh {m} primitive {p}: {problem.message}")
 
 
-def _check_records(prim: dict[str, Any], where: str, accessors: int) -> None:
+@dataclass(frozen=True)
+class StaleRecord:
+    """One toonprep record (``primitive.extras.toonprep[key]``) that cannot be followed: ``missing`` where it names
+    no accessor at all (an index out of range, not an index; or malformed outline ``channels``), else it names an
+    accessor whose type or count is not what the record holds (another tool renumbered the accessors)."""
+
+    key: str
+    message: str
+    missing: bool
+
+
+def stale_records(prim: dict[str, Any], accessors: list[dict[str, Any]]) -> list[StaleRecord]:
+    """toonprep's own records in one primitive's JSON that no longer hold: every ``accessor`` an entry names (the
+    masks and adjacency records, the kept ``*.original.*`` sets, the generated NORMAL, old-form normal layers; ``null``
+    is a layer whose start is computed) exists and is what the record kept, and the outline record's ``channels``
+    are attribute names.
+
+    What a record kept: ``adjacency`` a SCALAR of 6 indices per triangle; every other entry one row per vertex (the
+    POSITION count), of the types its ``channel`` allows (:data:`SEMANTIC_TYPES`; VEC3 in a morph ``target``; any
+    type for a custom channel), or VEC3 for the normals of a layer (``layer``) or a ``*.NORMAL`` key."""
     extras = prim.get("extras")
     records = extras.get("toonprep") if isinstance(extras, dict) else None
     if not isinstance(records, dict):
-        return
+        return []
+    problems = []
     outline = records.get("outline_normals")
     if isinstance(outline, dict) and "channels" in outline and not (
         isinstance(outline["channels"], list) and all(isinstance(c, str) for c in outline["channels"])
     ):
-        raise ToonprepError(f"{where}: toonprep record 'outline_normals': channels must be a list of attribute names, "
-                            f"not {outline['channels']!r}")
+        problems.append(StaleRecord("outline_normals", "toonprep record 'outline_normals': channels must be a list "
+                                    f"of attribute names, not {outline['channels']!r}", True))
     for key, entry in records.items():
-        if isinstance(entry, dict) and "accessor" in entry and entry["accessor"] is not None:
-            index = entry["accessor"]
-            if not _is_int(index):
-                raise ToonprepError(f"{where}: toonprep record {key!r}: accessor must be an index, not {index!r}")
-            if not _is_index(index, accessors):
-                raise ToonprepError(f"{where}: toonprep record {key!r} names accessor {index}, which does not exist")
+        if not (isinstance(entry, dict) and "accessor" in entry and entry["accessor"] is not None):
+            continue
+        index = entry["accessor"]
+        if not _is_int(index):
+            problems.append(StaleRecord(key, f"toonprep record {key!r}: accessor must be an index, not {index!r}",
+                                        True))
+        elif not _is_index(index, len(accessors)):
+            problems.append(StaleRecord(key, f"toonprep record {key!r} names accessor {index}, which does not exist",
+                                        True))
+        else:
+            types, count = _recorded_shape(prim, key, entry, accessors)
+            found = (accessors[index].get("type"), accessors[index].get("count"))
+            if (types is not None and found[0] not in types) or (count is not None and found[1] != count):
+                kept = f"{' or '.join(types) if types else 'any type'}, {'?' if count is None else count} rows"
+                problems.append(StaleRecord(key, f"toonprep record {key!r} names accessor {index} ({found[0]}, "
+                                            f"{found[1]} rows), not what it kept ({kept}): a later tool renumbered "
+                                            "the accessors", False))
+    return problems
+
+
+def _recorded_shape(prim: dict[str, Any], key: str, entry: dict[str, Any],
+                    accessors: list[dict[str, Any]]) -> tuple[tuple[str, ...] | None, int | None]:
+    """(accessor types, count) the accessor of record ``key`` was written with; None where it cannot be told."""
+    position = prim.get("attributes", {}).get("POSITION")
+    vertices = accessors[position].get("count") if _is_index(position, len(accessors)) else None
+    if key == "adjacency":
+        corners = accessors[prim["indices"]].get("count") if "indices" in prim else vertices
+        triangles = corners // 3 if _is_int(corners) and prim.get("mode", 4) == 4 else None
+        return ("SCALAR",), None if triangles is None else 6 * triangles
+    channel = entry.get("channel")
+    if isinstance(channel, str) and "target" in entry:
+        return ("VEC3",), vertices
+    if not isinstance(channel, str):
+        channel = "NORMAL" if "layer" in entry or key.endswith(".NORMAL") else None
+    types = next((t for s, t in SEMANTIC_TYPES.items() if channel == s or (
+        s.endswith("_") and channel is not None and channel.startswith(s))), None)
+    return types, vertices
 
 
 def _check_node(node: dict[str, Any], n: int, counts: dict[str, int]) -> None:
