@@ -134,7 +134,7 @@ def _gl_sphere(ui: Any) -> Any:
 
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
-    from toonprep.gltf.atomic import write_files_atomic
+    from toonprep.gltf.atomic import Outputs, write_files_atomic
     from toonprep.ramp.atlas import build_atlas, load_ramps, ramp_spec
     from toonprep.ramp.png import ramp_png
     from toonprep.ramp.swatch import render_preview
@@ -182,15 +182,16 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
 
     # Everything is computed: only now write the files, all of them or none (the glTF, which may be compressed and
     # may have external files, through its own save with the others as extra files).
-    files: dict[Path, bytes] = {}
+    files = Outputs(others="--embed-output")
     if args.output is not None:
-        files[args.output] = png
+        files.add(args.output, png, "-o")
         summary["output"] = str(args.output)
     if listing_path is not None:
-        files[listing_path] = (json.dumps({"image": args.output.name, **listing}, indent=2) + "\n").encode()
+        files.add(listing_path, (json.dumps({"image": args.output.name, **listing}, indent=2) + "\n").encode(),
+                  "--listing")
         summary["listing"] = str(listing_path)
     if preview is not None:
-        files[args.preview] = preview
+        files.add(args.preview, preview, "--preview")
         summary["preview"] = str(args.preview)
     if doc is not None:
         doc.save(embed_target, compress=compression, also=files)

@@ -61,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.errors import require
-    from toonprep.gltf.atomic import write_files_atomic
+    from toonprep.gltf.atomic import Outputs, write_files_atomic
     from toonprep.steps import build_adjacency as step
 
     from ..common import load_document, output_path, save_document
@@ -89,10 +89,10 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
         f"{totals['inconsistent_windings']} inconsistent windings, "
         f"{totals['degenerate_triangles']} degenerate triangles"
     )
-    sidecar: dict[Path, bytes] = {}
+    sidecar = Outputs(others="the glTF output")
     if args.sidecar is not None:
-        named = step.sidecar_files(results, options, args.input.stem)
-        sidecar = {args.sidecar / name: data for name, data in named.items()}
+        for name, data in step.sidecar_files(results, options, args.input.stem).items():
+            sidecar.add(args.sidecar / name, data, "--sidecar")
         _check_sidecar(list(sidecar), args.overwrite)
         report["sidecar"] = [str(path) for path in sidecar]
         ui.info(f"{len(sidecar) - 1} adjacency buffer(s) and {args.input.stem}.adjacency.json in {args.sidecar}")

@@ -150,13 +150,15 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
 
     def save(with_screenshot: bool = False) -> str:
         """Write the output, with --record's strokes and (headless) the screenshot: all of them or none."""
+        from toonprep.gltf.atomic import Outputs
+
         report = session.write()
-        extra: dict[Path, bytes] = {}
+        extra = Outputs(others="the glTF output")
         if with_screenshot:  # rendered after the write (the picture shows the written channels), before any file
-            extra[args.screenshot] = screenshot()
+            extra.add(args.screenshot, screenshot(), "--screenshot")
             summary["screenshot"] = str(args.screenshot)
         if args.record is not None:
-            extra[args.record] = paint.encode_strokes(session.strokes)
+            extra.add(args.record, paint.encode_strokes(session.strokes), "--record")
             summary["record"] = str(args.record)
         try:
             target = save_document(doc, args, ui, also=extra)

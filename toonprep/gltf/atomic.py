@@ -20,7 +20,8 @@ Contract: the files are either all in place with their new bytes, or none is cha
 
 A command with several outputs (a glTF and its sidecars, a ramp PNG and its listing and the glTF it embeds into, a
 preview PNG and GIF, paint's output and its strokes or screenshot) computes every file's bytes first and then hands
-them all to one call, merged with :func:`merge_outputs`, which refuses one file named twice.
+them all to one call, merged with :func:`merge_outputs`, which refuses one file named twice, naming both outputs
+(the callers label their files with :class:`Outputs`).
 """
 
 from __future__ import annotations
@@ -42,19 +43,43 @@ def write_atomic(path: Path, data: bytes) -> None:
     write_files_atomic({Path(path): data})
 
 
+class Outputs(dict):
+    """``{path: bytes}`` that also says which output each file is, for the one line :func:`merge_outputs` refuses
+    a clash with: ``roles[path]`` names it as the user did (``-o``, ``--record``, ``--listing``), and ``others``
+    names the files of the groups it is merged with that carry no role (the files a glTF save adds, e.g.
+    ``the glTF output``). Build it with :meth:`add`."""
+
+    def __init__(self, others: str | None = None) -> None:
+        super().__init__()
+        self.roles: dict[Path, str] = {}
+        self.others = others
+
+    def add(self, path: Path, data: bytes, role: str) -> None:
+        """The file ``path`` with ``data``, the output the user named ``role``."""
+        self[Path(path)] = data
+        self.roles[Path(path)] = role
+
+
 def merge_outputs(*groups: Mapping[Path, bytes] | None) -> dict[Path, bytes]:
     """The files of ``groups`` as one ``{path: bytes}`` for :func:`write_files_atomic`, in order (give the group
     holding the file that references the others last). Two entries for the same file (also ``a/../b`` and ``b``, or
-    a link) are refused: one would silently replace the other."""
+    a link) are refused: one would silently replace the other. The error names both outputs where the groups are
+    :class:`Outputs` (``--record and the glTF output name the same file 'out/a.bin'``), else both paths."""
     merged: dict[Path, bytes] = {}
-    seen: dict[str, Path] = {}
+    seen: dict[str, tuple[Path, str | None]] = {}
+    others = next((g.others for g in groups if isinstance(g, Outputs) and g.others), None)
     for group in groups:
+        roles = group.roles if isinstance(group, Outputs) else {}
         for path, data in (group or {}).items():
-            key = os.path.realpath(path)
+            key, role = os.path.realpath(path), roles.get(Path(path), others)
             if key in seen:
-                raise ToonprepError(f"{str(seen[key])!r} and {str(path)!r} are the same file: give each output its "
-                                    "own path")
-            seen[key] = Path(path)
+                first, first_role = seen[key]
+                if first_role is None and role is None:
+                    raise ToonprepError(f"{str(first)!r} and {str(path)!r} are the same file: give each output its "
+                                        "own path")
+                raise ToonprepError(f"{first_role or repr(str(first))} and {role or repr(str(path))} name the same "
+                                    f"file {str(path)!r}: give each output its own path")
+            seen[key] = (Path(path), role)
             merged[Path(path)] = data
     return merged
 

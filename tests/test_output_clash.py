@@ -1,0 +1,70 @@
+"""Two outputs of one run that are one file: the one error line names both outputs as the user named them
+(toonprep.gltf.atomic.merge_outputs with Outputs roles), nothing is written."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from toonprep.errors import ToonprepError
+from toonprep.gltf import load
+from toonprep.gltf.atomic import Outputs, merge_outputs, write_files_atomic
+from toonprep_cli.main import main
+
+
+def test_both_roles_are_named(tmp_path):
+    report, output = Outputs(), Outputs()
+    report.add(tmp_path / "out.glb", b"report", "--report")
+    output.add(tmp_path / "sub" / ".." / "out.glb", b"model", "--output")
+    with pytest.raises(ToonprepError) as err:
+        merge_outputs(report, output)
+    assert str(err.value) == (f"--report and --output name the same file {str(tmp_path / 'sub' / '..' / 'out.glb')!r}"
+                              ": give each output its own path")
+
+
+def test_files_without_a_role_are_named_by_others_or_their_path(tmp_path):
+    extra = Outputs(others="the glTF output")
+    extra.add(tmp_path / "a.bin", b"strokes", "--record")
+    with pytest.raises(ToonprepError, match=r"^--record and the glTF output name the same file '.*a\.bin'"):
+        merge_outputs(extra, {tmp_path / "a.bin": b"buffer", tmp_path / "a.gltf": b"{}"})
+    with pytest.raises(ToonprepError, match=r"^'.*a\.bin' and '.*x/\.\./a\.bin' are the same file"):
+        write_files_atomic({tmp_path / "a.bin": b"1", tmp_path / "x" / ".." / "a.bin": b"2"})
+    assert list(tmp_path.iterdir()) == []
+
+
+def _gltf_with_a_png_file(models_dir, folder):
+    """BoxTextured as a .gltf whose image is a file of its own (``tex.png``), as exporters write it."""
+    source = models_dir / "BoxTextured.glb"
+    if not source.exists():
+        pytest.skip("BoxTextured.glb not in the models folder")
+    load(source).save(folder / "box.gltf")
+    gltf = json.loads((folder / "box.gltf").read_text())
+    image = gltf["images"][0]
+    view = gltf["bufferViews"][image.pop("bufferView")]
+    data = (folder / gltf["buffers"][view["buffer"]]["uri"]).read_bytes()
+    png = data[view.get("byteOffset", 0):view.get("byteOffset", 0) + view["byteLength"]]
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    (folder / "tex.png").write_bytes(png)
+    image["uri"] = "tex.png"
+    (folder / "box.gltf").write_text(json.dumps(gltf))
+    return folder / "box.gltf"
+
+
+def test_a_ramp_png_that_is_the_embed_outputs_image_file_names_both(models_dir, tmp_path, capsys):
+    """bake-ramp -o out/box_img0.png --embed box.gltf --embed-output out/box.gltf: the glTF output writes its image
+    as box_img0.png, the file -o names; found only when the files are merged, after the work."""
+    source = _gltf_with_a_png_file(models_dir, tmp_path)
+    out = tmp_path / "out"
+    status = main(["bake-ramp", "--preset", "soft-skin", "-o", str(out / "box_img0.png"), "--embed", str(source),
+                   "--material", "Texture", "--embed-output", str(out / "box.gltf")])
+    captured = capsys.readouterr()
+    assert status == 2 and captured.out == "", captured
+    assert captured.err.splitlines() == [
+        f"toonprep: error: -o and --embed-output name the same file {str(out / 'box_img0.png')!r}: give each output "
+        "its own path"]
+    assert not out.exists()
+    # with its own path each is written
+    assert main(["bake-ramp", "--preset", "soft-skin", "-o", str(out / "ramp.png"), "--embed", str(source),
+                 "--material", "Texture", "--embed-output", str(out / "box.gltf"), "-q"]) == 0
+    assert {"ramp.png", "box.gltf", "box_img0.png"} <= {p.name for p in out.iterdir()}
