@@ -105,6 +105,32 @@ def test_save_proxy_writes_a_closed_valid_mesh(head, tmp_path, capsys):
     np.testing.assert_allclose(load(again).primitives()[0].normals, load(out).primitives()[0].normals, atol=5e-4)
 
 
+@pytest.mark.parametrize("proxy, builder", [("remeshed:300", "remeshed_proxy"), ("smoothed:20", "smoothed_proxy")])
+def test_save_proxy_builds_the_proxy_once_and_changes_no_output_byte(proxy, builder, head, tmp_path, monkeypatch):
+    """--save-proxy saves the proxy the transfer built (it used to build it a second time, as long again): the
+    proxy's builder runs once, and the output is byte for byte the output without --save-proxy."""
+    import toonprep.steps.transfer_normals as step
+
+    plain, saving, saved = tmp_path / "plain.glb", tmp_path / "saving.glb", tmp_path / "proxy.glb"
+    assert _transfer(head, plain, proxy) == 0
+    real, calls = getattr(step, builder), []
+    monkeypatch.setattr(step, builder, lambda *a, **k: calls.append(1) or real(*a, **k))  # counts, then builds
+    assert _transfer(head, saving, proxy, "--save-proxy", str(saved)) == 0
+    assert len(calls) == 1
+    assert saving.read_bytes() == plain.read_bytes() and len(load(saved).primitives()) == 1
+
+
+def test_save_proxy_and_output_are_written_together_and_never_one_file(head, tmp_path, capsys):
+    """-o and --save-proxy naming one file: one line naming both, nothing written (the proxy used to replace the
+    output after it was written)."""
+    out = tmp_path / "out.glb"
+    assert _transfer(head, out, "smoothed:5", "--save-proxy", str(out)) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"toonprep: error: --save-proxy and the glTF output name the same file {str(out)!r}: give each output its "
+        "own path"]
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--proxy", "remeshed:abc"], "remeshed or remeshed:FACES"),
     (["--proxy", "remeshed:5"], "at least 20 faces"),

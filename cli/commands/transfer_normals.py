@@ -60,6 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     from toonprep.errors import require
+    from toonprep.gltf.atomic import Outputs
     from toonprep.steps import transfer_normals as step
 
     from ..common import load_document, output_path, parse_floats, save_document
@@ -74,17 +75,20 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     require(args.save_proxy is None or args.save_proxy.suffix.lower() in (".glb", ".gltf"),
             f"--save-proxy must end in .glb or .gltf, not {str(args.save_proxy)!r}")
     doc = load_document(args, ui)
-    saved_proxy = _proxy_document(step.proxy_meshes(doc, options)) if args.save_proxy is not None else None
-    report = step.apply(doc, options)
+    proxies: list | None = [] if args.save_proxy is not None else None
+    report = step.apply(doc, options, proxies)  # the proxy it builds is the one saved: built once
     proxy = report["proxy"]
     if proxy.get("fitted"):  # in the options' form, ready to pin the proxy
         shown = {k: v for k, v in proxy.items() if k not in ("type", "fitted", "rotation_matrix")}
         ui.info(f"fitted {proxy['type']}: " + " ".join(f"--{k.replace('_', '-')}={_numbers(v)}"
                                                        for k, v in shown.items()))
     report_rows(report, ui, "transfer-normals")
-    report["output"] = str(save_document(doc, args, ui))
-    if saved_proxy is not None:
-        saved_proxy.save(args.save_proxy)
+    also = Outputs(others="the glTF output")  # the proxy and the output together: all of them or none
+    if proxies is not None:
+        for path, data in _proxy_document(proxies).output_files(args.save_proxy).items():
+            also.add(path, data, "--save-proxy")
+    report["output"] = str(save_document(doc, args, ui, also=also))
+    if proxies is not None:
         report["proxy_file"] = str(args.save_proxy)
         ui.info(f"proxy: {args.save_proxy}")
     return report

@@ -20,7 +20,7 @@ face instead of following every bump. Proxies (``Options.proxy``):
   they share positions), so a head split into material pieces gets one stand-in of the head. A mesh whose
   selection has fewer than :data:`~toonprep.geometry.remesh_proxy.MIN_TRIANGLES` distinct triangles gets none: its
   primitives keep their normals (report rows ``"skipped"``) and one warning names them.
-  :func:`proxy_meshes` gives the derived proxies' triangles (``transfer-normals --save-proxy``).
+  :func:`apply` hands back the derived proxies it built (``proxies``; ``transfer-normals --save-proxy``).
 
 Mappings (Blender's names): ``nearest-interpolated`` (closest point of the proxy, normal interpolated),
 ``projected`` (the line along the vertex normal, nearest hit either way; no hit within ``max_distance`` falls back to
@@ -92,28 +92,39 @@ class Options(Selection):
 # --- the shared machinery of the normal steps ---------------------------------------------------------------------
 
 
-def apply(doc: Document, options: Options) -> dict[str, Any]:
-    """Transfer normals from the proxy onto the selection; returns the per-primitive report and the proxy used."""
+def apply(doc: Document, options: Options, proxies: list[tuple[str, np.ndarray, np.ndarray]] | None = None
+          ) -> dict[str, Any]:
+    """Transfer normals from the proxy onto the selection; returns the per-primitive report and the proxy used.
+
+    ``proxies``: a list that gets the proxy meshes the transfer used, ``(label, positions (k,3), triangles (t,3))``
+    in the proxy space: one per selected primitive (smoothed; the primitive's label) or per mesh that got one
+    (remeshed, ``mesh N 'name'``), or one for a ``mesh:`` proxy (``"mesh"``); the same arrays the transfer used,
+    built once (``--save-proxy``). Refused for analytic shapes, and where no selected mesh gets a remeshed proxy,
+    before the document changes."""
     require(options.mapping in MAPPINGS,
             f"mapping must be one of {', '.join(MAPPINGS)}, not {options.mapping!r}")
     require(options.max_distance is None or options.max_distance >= 0.0, "max distance must be >= 0")
+    require(proxies is None or options.proxy.split(":")[0] not in SHAPES,
+            "--save-proxy needs a mesh, smoothed or remeshed proxy")
     targets = prepare(doc, NAME, options, options.proxy_transform)
-    proxy_for, described = _proxy(options, targets)
+    proxy_for, described = _proxy(options, targets, saving=proxies is not None)
     method = MAPPINGS[options.mapping]
     max_distance = math.inf if options.max_distance is None else float(options.max_distance)
-    proposals, skipped = [], {}
+    proposals, skipped, used = [], {}, {}
     for i, target in enumerate(targets):
         active = target.weight > 0.0
         normals = target.normals.copy()
         found = np.zeros(len(normals), dtype=bool)
         if active.any():
-            proxy = proxy_for(target)
+            proxy = used[i] = proxy_for(target)
             if isinstance(proxy, str):  # no proxy for this target: it keeps its normals
                 skipped[i] = proxy
             else:
                 normals[active], found[active] = transfer(proxy, method, target.points[active],
                                                           target.normals[active], max_distance)
         proposals.append((normals, found))
+    if proxies is not None:
+        proxies.extend(_used_meshes(options, targets, used, proxy_for))
     rows = finish(doc, NAME, targets, proposals, options, dataclasses.asdict(options))
     for i, reason in skipped.items():
         rows[i]["beyond_max_distance"] = 0
@@ -121,9 +132,10 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
     return summary(rows, proxy=described, id=options.id)
 
 
-def _proxy(options: Options, targets: list[Target], warn: bool = True
+def _proxy(options: Options, targets: list[Target], saving: bool = False
            ) -> tuple[Callable[[Target], Any], dict[str, Any]]:
-    """``(proxy for a target, description for the report)``; ``warn``: say which targets get no proxy."""
+    """``(proxy for a target, description for the report)``; ``saving``: refuse a remeshed proxy that no selected
+    mesh gets (nothing to save)."""
     spec = options.proxy
     if spec.startswith("mesh:"):
         mesh = _mesh_proxy(spec[5:], options.proxy_transform)
@@ -133,7 +145,7 @@ def _proxy(options: Options, targets: list[Target], warn: bool = True
         return (lambda target: _smoothed(target, iterations)), {"type": "smoothed", "iterations": iterations}
     if spec == "remeshed" or spec.startswith("remeshed:"):
         faces = _remeshed_faces(spec)
-        return _remeshed_per_mesh(targets, faces, warn), {"type": "remeshed", "faces": faces}
+        return _remeshed_per_mesh(targets, faces, saving), {"type": "remeshed", "faces": faces}
     require(spec in SHAPES, f"unknown proxy {spec!r}: use {', '.join(SHAPES)}, mesh:FILE[#node], smoothed[:ITER] "
                             "or remeshed[:FACES]")
     require(options.mapping != "nearest-vertex", "the nearest-vertex mapping needs a mesh or smoothed proxy")
@@ -157,11 +169,12 @@ def _remeshed_faces(spec: str) -> int:
     return int(match.group(1)) if match.group(1) else DEFAULT_FACES
 
 
-def _remeshed_per_mesh(targets: list[Target], faces: int, warn: bool = True
+def _remeshed_per_mesh(targets: list[Target], faces: int, saving: bool = False
                        ) -> Callable[[Target], MeshProxy | str]:
     """For a target: the remeshed proxy of its mesh (:func:`_remeshed`, built once per mesh from all of its
     targets), or, where the mesh's selection is too small for one, the reason (a string). One warning names every
-    primitive so left alone, with its mesh's triangle count."""
+    primitive so left alone, with its mesh's triangle count; ``saving``: where no mesh with a selection got one,
+    one error instead (nothing to save)."""
     by_mesh: dict[int, list[Target]] = {}
     for target in targets:
         by_mesh.setdefault(target.primitive.mesh_index, []).append(target)
@@ -171,7 +184,9 @@ def _remeshed_per_mesh(targets: list[Target], faces: int, warn: bool = True
             built[mesh] = _remeshed(members, faces)
     small = [(t.primitive.label, built[m]) for m, members in by_mesh.items() if isinstance(built.get(m), str)
              for t in members if (t.weight > 0.0).any()]
-    if small and warn:
+    require(not saving or not built or any(not isinstance(b, str) for b in built.values()),
+            "no selected mesh has enough triangles for a remeshed proxy: nothing to save")
+    if small:
         warnings.warn(f"the remeshed proxy needs at least {MIN_TRIANGLES} distinct selected triangles per mesh; "
                       f"these primitives keep their normals: {'; '.join(f'{label} ({why})' for label, why in small)}",
                       stacklevel=2)
@@ -196,24 +211,18 @@ def _remeshed(members: list[Target], faces: int) -> MeshProxy | str:
     return MeshProxy.build(points, triangles, vertex_normals(points, triangles).astype(np.float64))
 
 
-def proxy_meshes(doc: Document, options: Options) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """``[(label, positions (k,3), triangles (t,3))]``: the proxy :func:`apply` would use for each selected
-    primitive (smoothed; the label is the primitive's) or mesh (remeshed: one per mesh that got one, labelled
-    ``mesh N 'name'``), in the proxy space; one entry for a ``mesh:`` proxy. Analytic shapes are refused."""
-    require(options.proxy.split(":")[0] not in SHAPES, "--save-proxy needs a mesh, smoothed or remeshed proxy")
-    targets = [t for t in prepare(doc, NAME, options, options.proxy_transform) if (t.weight > 0.0).any()]
-    proxy_for, _ = _proxy(options, targets, warn=False)  # apply warns
+def _used_meshes(options: Options, targets: list[Target], used: dict[int, MeshProxy | str],
+                 proxy_for: Callable[[Any], Any]) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The derived proxies of :func:`apply` (``used``: target index -> the proxy it got) as its ``proxies`` list."""
     if options.proxy.startswith("mesh:"):
-        mesh = proxy_for(targets[0]) if targets else _mesh_proxy(options.proxy[5:], options.proxy_transform)
+        mesh = proxy_for(None)  # one mesh for every target
         return [("mesh", mesh.positions, mesh.triangles)]
     if options.proxy.startswith("remeshed"):
-        one = {t.primitive.mesh_index: t for t in targets}  # one target per mesh: they share its proxy
-        built = [(_mesh_label(t), proxy_for(t)) for t in one.values()]
+        one = {targets[i].primitive.mesh_index: i for i in used}  # one target per mesh: they share its proxy
+        built = [(_mesh_label(targets[i]), used[i]) for i in one.values()]
     else:
-        built = [(t.primitive.label, proxy_for(t)) for t in targets]
-    saved = [(label, mesh.positions, mesh.triangles) for label, mesh in built if not isinstance(mesh, str)]
-    require(saved or not built, "no selected mesh has enough triangles for a remeshed proxy: nothing to save")
-    return saved
+        built = [(targets[i].primitive.label, proxy) for i, proxy in used.items()]
+    return [(label, mesh.positions, mesh.triangles) for label, mesh in built if not isinstance(mesh, str)]
 
 
 def _mesh_label(target: Target) -> str:
