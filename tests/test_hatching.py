@@ -16,7 +16,7 @@ import pytest
 from PIL import Image
 
 from toonprep.errors import ToonprepError
-from toonprep.ramp.dither import bayer, blue_noise
+from toonprep.ramp.dither import bayer, blue_noise, threshold_bytes
 from toonprep.ramp.hatching import HatchSpec, bake_tam, even_tones, spec_from_listing, tam_atlas
 from toonprep_cli.main import main
 
@@ -114,6 +114,50 @@ def test_blue_noise_ranks_each_threshold_once_and_pushes_energy_to_high_frequenc
         blue_share = _low_frequency_share((noise < level).astype(float))
         white_share = _low_frequency_share((white < level).astype(float))
         assert blue_share < 0.35 * white_share, (level, blue_share, white_share)
+
+
+def _lit(texels: np.ndarray, v: float) -> float:
+    """The fraction of texels a flat shade v lights in the shader: v > T, T = the 8-bit texel read back (b / 255)."""
+    return float(np.mean(v > texels.astype(np.float32) / np.float32(255.0)))
+
+
+@pytest.mark.parametrize("thresholds", [blue_noise(64), blue_noise(8), bayer(16)],
+                         ids=["blue-64", "blue-8", "bayer-16"])
+def test_8_bit_thresholds_keep_a_flat_shade_as_bright_as_it_is(thresholds):
+    """The texture's thresholds are strictly inside (0, 1): v = 1 lights every texel and v = 0 none, exactly (plain
+    rounding put the top 8 of 4096 at 255, read as 1.0: ink under pure white); in between the lit fraction is v
+    within one 8-bit step and one rank."""
+    texels = threshold_bytes(thresholds)
+    assert texels.dtype == np.uint8 and texels.min() >= 1 and texels.max() <= 254
+    assert _lit(texels, 1.0) == 1.0 and _lit(texels, 0.0) == 0.0
+    shades = np.linspace(0.0, 1.0, 2041)
+    error = max(abs(_lit(texels, v) - v) for v in shades)
+    assert error <= 1 / 255 + 1 / thresholds.size, error
+    inner = (thresholds > 1 / 255) & (thresholds < 254 / 255)  # only the extremes moved off the nearest byte
+    np.testing.assert_array_equal(texels[inner], np.floor(thresholds[inner] * 255.0 + 0.5))
+
+
+@pytest.mark.parametrize("shade", [1.0, 0.0])
+def test_blue_noise_dither_of_a_flat_white_or_black_shade_is_all_paper_or_all_ink(renderer, shade):
+    """A plane facing the camera lit straight on (N·L = 1) is paper on every pixel, lit from behind (0) ink on
+    every pixel, through the previewer's 8-bit blue-noise texture."""
+    from toonprep.preview.camera import orbit_camera
+    from toonprep.preview.renderer import DrawItem, RenderOptions
+
+    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
+    normals = np.tile(np.array([[0, 0, 1]], np.float32), (4, 1))
+    scene = renderer.upload([DrawItem(positions=positions, triangles=np.array([[0, 1, 2], [0, 2, 3]]),
+                                      normals=normals)])
+    try:
+        camera = orbit_camera(scene.center, scene.radius, 0.0, 0.0, 0.8, 1.0, 90.0)
+        image = renderer.render(scene, camera, RenderOptions(
+            size=(128, 128), outlines=(), samples=0, bands=0, ambient=0.0, style="dither", dither="blue-noise",
+            background=(1, 0, 0, 0), light_direction=(0.0, 0.0, 1.0 if shade else -1.0), ink_color=(0, 0, 0),
+            paper_color=(1, 1, 1)))
+    finally:
+        scene.release()
+    assert np.all(image[..., 3] == 255)  # the plane fills the picture
+    assert np.all(image[..., 1] == (255 if shade else 0)), int(np.sum(image[..., 1] != (255 if shade else 0)))
 
 
 # -- the command ----------------------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from toonprep.preview.camera import orbit_camera
 from toonprep.preview.renderer import RenderOptions
 from toonprep.preview.scene import draw_items
 from toonprep.ramp.colorspace import srgb_to_linear
-from toonprep.ramp.dither import blue_noise
+from toonprep.ramp.dither import blue_noise, threshold_bytes
 from toonprep.ramp.hatching import bake_tam, spec_from_listing
 from toonprep_cli.main import main
 
@@ -92,7 +92,8 @@ def pictures(renderer, tmp_path_factory):
     actions = [{"wait": "window.ready === true"},
                {"eval": f"T.load('/m/sphere.glb', {json.dumps(load_options)})"},
                {"eval": "import('toonprep-three').then(async (m) => { window.TAM = await m.loadTam('/m/tam.json'); "
-                        f"window.NOISE = m.thresholdTexture({json.dumps(noise)}, 64, 64); return true; }})"}]
+                        f"window.NOISE = m.thresholdTexture({json.dumps(noise)}, 64, 64); return true; }})"},
+               {"eval": "Array.from(window.NOISE.image.data)", "name": "noise-texels"}]
     for label, variant in {"toon": {"style": "toon"}, **VARIANTS}.items():
         settings = {"inkColor": "#000000", "paperColor": "#ffffff", "hatchTilePixels": 256, "dither": "bayer",
                     **variant}
@@ -113,6 +114,8 @@ def pictures(renderer, tmp_path_factory):
     messages = [result.results[f"refused{k}"] for k in range(len(refusals))]
     assert all(m.startswith("toonprep: ") for m in messages), messages
     assert "loadTam" in messages[0] and "thresholdTexture" in messages[1] and "sketch" in messages[2], messages
+    # the module stores the blue-noise map byte for byte as the previewer does (every threshold inside 1..254)
+    assert result.results["noise-texels"] == threshold_bytes(blue_noise(64)).ravel().tolist()
     shots = {k.removesuffix(".png"): browser.load_png(v) for k, v in result.screenshots.items()}
     assert np.array_equal(shots.pop("after-refusals"), shots[list(VARIANTS)[-1]])
     from PIL import Image

@@ -4,7 +4,8 @@
   ``k·R_m .. (k+1)·R_m - 1`` of mip m), one 8-bit channel (255 = paper), its GL mip levels the TAM's own mips
   (the shader reads them with texelFetch at the level its screen footprint asks for; nothing is filtered, so
   levels never bleed into each other and the 1-bit strokes stay 1-bit);
-- the threshold texture: a blue-noise map (toonprep.ramp.dither), 8-bit, read with texelFetch.
+- the threshold texture: a blue-noise map (toonprep.ramp.dither), 8-bit, every texel inside 1..254 so that a
+  shade of 1 is paper and 0 ink everywhere (:func:`toonprep.ramp.dither.threshold_bytes`), read with texelFetch.
 
 Both are flipped to GL's bottom-up rows on upload; the shaders flip v back.
 """
@@ -57,7 +58,10 @@ def tam_texture(ctx: Any, tam: Any) -> Any:
 
 
 def threshold_texture(ctx: Any, thresholds: np.ndarray | None) -> Any:
-    """A moderngl texture of a threshold map in [0, 1] (rows top first); a 1x1 texel when None."""
+    """A moderngl texture of a threshold map in [0, 1] (rows top first), stored as
+    :func:`~toonprep.ramp.dither.threshold_bytes`; a 1x1 texel when None."""
+    from toonprep.ramp.dither import threshold_bytes
+
     if thresholds is None:
         return ctx.texture((1, 1), 1, b"\x80")
-    return ctx.texture(thresholds.shape[::-1], 1, _bytes(thresholds))
+    return ctx.texture(thresholds.shape[::-1], 1, np.ascontiguousarray(threshold_bytes(thresholds[::-1])).tobytes())

@@ -8,6 +8,8 @@ tiles the screen), so a flat shade v lights a fraction v of the texels: the aver
 - :func:`blue_noise` (void and cluster, Ulichney 1993): ranks from a deterministic seed pattern, with the
   energy of a pattern being its wrapped Gaussian blur (sigma 1.5). Each of the H·W rank steps updates the
   energy with one rolled kernel (a vectorised array operation); the sequence of steps is the algorithm.
+- :func:`threshold_bytes`: a map as the 8-bit texture the previewer and the three.js module upload, every
+  threshold kept strictly inside (0, 1), so that v = 1 is paper and v = 0 ink on every texel.
 """
 
 from __future__ import annotations
@@ -89,3 +91,14 @@ def blue_noise(size: int = 64, seed: int = 1, sigma: float = 1.5) -> np.ndarray:
     """
     require(size in {2**p for p in range(3, 8)}, f"blue-noise size must be a power of two 8..128, got {size}")
     return ((_ranks(size, seed, float(sigma)) + 0.5) / (size * size)).astype(np.float32)
+
+
+def threshold_bytes(thresholds: np.ndarray) -> np.ndarray:
+    """A threshold map (values in [0, 1]) as uint8 texels b (read back as b / 255): the nearest, but 1..254.
+
+    Rounding alone sends the top ranks of a 64² map ((r + 0.5) / 4096 > 254.5 / 255: 8 texels) to 255, read as 1.0,
+    so a pure white shade (v = 1, ``v > T``) would not be paper there; and the bottom 8 to 0. Kept in 1..254, a flat
+    shade v = 1 lights every texel and v = 0 none, exactly; in between the lit fraction stays within 1/255 + 1/(H·W)
+    of v (the texels that rounding alone puts at 0 or 255 move by one step). ``shaders/engines/three``'s
+    ``thresholdTexture`` stores a map the same way."""
+    return np.clip(np.floor(np.asarray(thresholds, dtype=np.float64) * 255.0 + 0.5), 1, 254).astype(np.uint8)

@@ -739,10 +739,11 @@ export async function loadTam(url, { image = null } = {}) {
 }
 
 /** A threshold map for the 'blue-noise' dither from values in [0, 1] (rows top first, as
- * toonprep.ramp.dither.blue_noise), stored 8-bit as the previewer stores it. */
+ * toonprep.ramp.dither.blue_noise), stored 8-bit as the previewer stores it (threshold_bytes): the nearest byte,
+ * but 1..254, so that a shade of 1 is paper and 0 ink on every texel. */
 export function thresholdTexture(values, width, height) {
   const data = new Uint8Array(width * height);
-  for (let i = 0; i < data.length; i += 1) data[i] = Math.floor(Math.min(Math.max(values[i], 0), 1) * 255 + 0.5);
+  for (let i = 0; i < data.length; i += 1) data[i] = Math.min(Math.max(Math.floor(values[i] * 255 + 0.5), 1), 254);
   const texture = new DataTexture(data, width, height, RedFormat, UnsignedByteType);
   texture.unpackAlignment = 1;
   return prepareThresholdTexture(texture);
