@@ -137,10 +137,9 @@ def test_8_bit_thresholds_keep_a_flat_shade_as_bright_as_it_is(thresholds):
     np.testing.assert_array_equal(texels[inner], np.floor(thresholds[inner] * 255.0 + 0.5))
 
 
-@pytest.mark.parametrize("shade", [1.0, 0.0])
-def test_blue_noise_dither_of_a_flat_white_or_black_shade_is_all_paper_or_all_ink(renderer, shade):
-    """A plane facing the camera lit straight on (N·L = 1) is paper on every pixel, lit from behind (0) ink on
-    every pixel, through the previewer's 8-bit blue-noise texture."""
+def _dithered_plane(renderer, size, light_direction, **style):
+    """The previewer's 1-bit dither of a plane that fills the picture, facing the camera (one N·L over it); black
+    ink, white paper, no ambient, smooth Lambert. Returns the RGBA picture."""
     from toonprep.preview.camera import orbit_camera
     from toonprep.preview.renderer import DrawItem, RenderOptions
 
@@ -151,12 +150,19 @@ def test_blue_noise_dither_of_a_flat_white_or_black_shade_is_all_paper_or_all_in
     try:
         camera = orbit_camera(scene.center, scene.radius, 0.0, 0.0, 0.8, 1.0, 90.0)
         image = renderer.render(scene, camera, RenderOptions(
-            size=(128, 128), outlines=(), samples=0, bands=0, ambient=0.0, style="dither", dither="blue-noise",
-            background=(1, 0, 0, 0), light_direction=(0.0, 0.0, 1.0 if shade else -1.0), ink_color=(0, 0, 0),
-            paper_color=(1, 1, 1)))
+            size=size, outlines=(), samples=0, bands=0, ambient=0.0, style="dither", background=(1, 0, 0, 0),
+            light_direction=light_direction, ink_color=(0, 0, 0), paper_color=(1, 1, 1), **style))
     finally:
         scene.release()
     assert np.all(image[..., 3] == 255)  # the plane fills the picture
+    return image
+
+
+@pytest.mark.parametrize("shade", [1.0, 0.0])
+def test_blue_noise_dither_of_a_flat_white_or_black_shade_is_all_paper_or_all_ink(renderer, shade):
+    """A plane facing the camera lit straight on (N·L = 1) is paper on every pixel, lit from behind (0) ink on
+    every pixel, through the previewer's 8-bit blue-noise texture."""
+    image = _dithered_plane(renderer, (128, 128), (0.0, 0.0, 1.0 if shade else -1.0), dither="blue-noise")
     assert np.all(image[..., 1] == (255 if shade else 0)), int(np.sum(image[..., 1] != (255 if shade else 0)))
 
 
@@ -274,22 +280,8 @@ def test_ink_coverage_of_a_rendered_sphere_falls_with_n_dot_l(renderer, sphere_s
 
 def test_shader_bayer_pattern_is_the_8x8_matrix(renderer):
     """A plane facing the camera has one N·L: the dithered pixels are exactly the Bayer thresholds above it."""
-    from toonprep.preview.camera import orbit_camera
-    from toonprep.preview.renderer import DrawItem, RenderOptions
-
-    positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
-    normals = np.tile(np.array([[0, 0, 1]], np.float32), (4, 1))
-    scene = renderer.upload([DrawItem(positions=positions, triangles=np.array([[0, 1, 2], [0, 2, 3]]),
-                                      normals=normals)])
-    try:
-        camera = orbit_camera(scene.center, scene.radius, 0.0, 0.0, 0.8, 1.0, 90.0)
-        shade = np.cos(np.radians(60.0))  # light 60° off the normal: N·L = 0.5
-        image = renderer.render(scene, camera, RenderOptions(
-            size=(64, 64), outlines=(), samples=0, bands=0, ambient=0.0, style="dither", background=(1, 0, 0, 0),
-            light_direction=(0.0, np.sin(np.radians(60.0)), shade), ink_color=(0, 0, 0), paper_color=(1, 1, 1)))
-    finally:
-        scene.release()
-    assert np.all(image[..., 3] == 255)  # the plane fills the picture
+    shade = np.cos(np.radians(60.0))  # light 60° off the normal: N·L = 0.5
+    image = _dithered_plane(renderer, (64, 64), (0.0, np.sin(np.radians(60.0)), shade))
     paper = image[..., 1] == 255
     expected = np.tile(bayer(8) < shade, (8, 8))
     assert paper.mean() == pytest.approx(0.5, abs=1 / 64)
