@@ -21,6 +21,8 @@ def test_both_roles_are_named(tmp_path):
         merge_outputs(report, output)
     assert str(err.value) == (f"--report and --output name the same file {str(tmp_path / 'sub' / '..' / 'out.glb')!r}"
                               ": give each output its own path")
+    with pytest.raises(ToonprepError, match=r"^--report and --preview name the same file '.*out\.glb'"):
+        report.add(tmp_path / "out.glb", b"picture", "--preview")  # one group: the second would replace the first
 
 
 def test_files_without_a_role_are_named_by_others_or_their_path(tmp_path):

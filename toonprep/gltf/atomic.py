@@ -55,7 +55,10 @@ class Outputs(dict):
         self.others = others
 
     def add(self, path: Path, data: bytes, role: str) -> None:
-        """The file ``path`` with ``data``, the output the user named ``role``."""
+        """The file ``path`` with ``data``, the output the user named ``role`` (a path already added is refused:
+        one would replace the other)."""
+        if Path(path) in self:
+            raise _clash(self.roles.get(Path(path)), Path(path), role, Path(path))
         self[Path(path)] = data
         self.roles[Path(path)] = role
 
@@ -73,15 +76,18 @@ def merge_outputs(*groups: Mapping[Path, bytes] | None) -> dict[Path, bytes]:
         for path, data in (group or {}).items():
             key, role = os.path.realpath(path), roles.get(Path(path), others)
             if key in seen:
-                first, first_role = seen[key]
-                if first_role is None and role is None:
-                    raise ToonprepError(f"{str(first)!r} and {str(path)!r} are the same file: give each output its "
-                                        "own path")
-                raise ToonprepError(f"{first_role or repr(str(first))} and {role or repr(str(path))} name the same "
-                                    f"file {str(path)!r}: give each output its own path")
+                raise _clash(seen[key][1], seen[key][0], role, Path(path))
             seen[key] = (Path(path), role)
             merged[Path(path)] = data
     return merged
+
+
+def _clash(first_role: str | None, first: Path, role: str | None, path: Path) -> ToonprepError:
+    """The one error line for two outputs that are one file: by their roles where known, else by their paths."""
+    if first_role is None and role is None:
+        return ToonprepError(f"{str(first)!r} and {str(path)!r} are the same file: give each output its own path")
+    return ToonprepError(f"{first_role or repr(str(first))} and {role or repr(str(path))} name the same file "
+                         f"{str(path)!r}: give each output its own path")
 
 
 def write_files_atomic(files: Mapping[Path, bytes]) -> None:
