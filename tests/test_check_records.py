@@ -38,11 +38,10 @@ def _records(report):
 
 
 def test_gltf_transform_weld_leaves_the_masks_record_naming_another_accessor(models_dir, tmp_path, capsys):
-    """Duck with masks, adjacency and a normal layer, through ``gltf-transform weld``: it drops the adjacency
-    accessor (only a record names it) and renumbers the rest, so the masks record now names TEXCOORD_0. check warns
+    """Duck with masks and adjacency, through ``gltf-transform weld``: it writes the adjacency accessor (which only
+    a record names) first and every other one a place later, so the masks record now names TEXCOORD_0. check warns
     (fails with --strict); a command that changes the file refuses it with the same words, writing nothing."""
-    baked = _bake(models_dir, tmp_path / "baked.glb", [
-        MASKS, {"name": "build-adjacency"}, {"name": "edit-normals", "operation": "flatten", "axis": [0.0, 1.0, 0.0]}])
+    baked = _bake(models_dir, tmp_path / "baked.glb", [MASKS, {"name": "build-adjacency"}])
     assert _records(check_document(load(baked))) == []
     welded = tmp_path / "welded.glb"
     downstream.run("gltf-transform", "weld", baked, welded)
