@@ -13,6 +13,7 @@
 //      k: distance scaling clamp(distance(camera, p) / d_ref, k_min, k_max) from u_distance_scaling =
 //      (d_ref, k_min, k_max), or 1 when d_ref <= 0 (lets world-width outlines keep some width far away)
 // Seams are safe only when every copy of a split vertex carries the same n: that is what the bake step writes.
+// Switches: a uniform inside #ifndef NAME may be fixed when compiling (#define NAME VALUE), as in toon.frag.
 
 #include "outline_normal.glsl"
 
@@ -23,12 +24,22 @@ uniform mat4 u_projection;
 uniform vec3 u_camera_position;
 uniform float u_viewport_height;    // pixels
 
+#ifndef u_outline_encoding
 uniform int u_outline_encoding;     // OUTLINE_* in outline_normal.glsl
+#endif
+#ifndef u_outline_tangent_space
 uniform bool u_outline_tangent_space; // n is in the TANGENT frame (else object space)
+#endif
+#ifndef u_outline_unorm
 uniform bool u_outline_unorm;       // octahedral TEXCOORD stored as unorm ([0,1] -> [-1,1])
+#endif
 uniform float u_outline_width;
+#ifndef u_outline_screen_space
 uniform bool u_outline_screen_space;
+#endif
+#ifndef u_distance_scaling
 uniform vec3 u_distance_scaling;
+#endif
 
 in vec3 in_position;
 in vec3 in_normal;
@@ -47,7 +58,7 @@ void main()
     vec4 world = u_model * vec4(in_position, 1.0);
     float width = u_outline_width * outline_width_mask(u_outline_encoding, in_outline, in_color) * in_mask.y;
     if (u_outline_screen_space) {
-        float clip_w = (u_projection * u_view * world).w;
+        float clip_w = (u_projection * (u_view * world)).w;
         width *= 2.0 * clip_w / (u_projection[1][1] * u_viewport_height);
     }
     if (u_distance_scaling.x > 0.0) {
@@ -55,5 +66,5 @@ void main()
         width *= clamp(k, u_distance_scaling.y, u_distance_scaling.z);
     }
     world.xyz += n_world * width;
-    gl_Position = u_projection * u_view * world;
+    gl_Position = u_projection * (u_view * world);  // two matrix-vector products, not a matrix product a vertex
 }

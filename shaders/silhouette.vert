@@ -11,7 +11,7 @@ out vec3 v_view_position;
 
 void main()
 {
-    vec4 view = u_view * u_model * vec4(in_position, 1.0);
+    vec4 view = u_view * (u_model * vec4(in_position, 1.0));
     v_view_position = view.xyz;
     gl_Position = u_projection * view;
 }

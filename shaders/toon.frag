@@ -11,6 +11,10 @@
 //   colour    base = factor * texture(base_color, uv) * COLOR_0
 //             c = base.rgb * D * light + S * specular_color * light + R * rim_color
 // Output 1 (optional for engines) is the view-space normal, read by edges_post.frag.
+//
+// Switches: a uniform declared inside #ifndef NAME may be fixed when compiling, by a line #define NAME VALUE
+// after #version; the compiler then drops the code it turns off. The previewer fixes every switch it can (a
+// CPU rasteriser runs both sides of a branch, even a uniform one); engines may keep them uniforms.
 
 uniform vec3 u_light_direction;     // world space, unit, from the surface toward the light
 uniform vec3 u_light_color;
@@ -19,30 +23,44 @@ uniform mat3 u_view_rotation;       // world -> view rotation, for the normal ou
 
 uniform int u_bands;
 uniform float u_ambient;
+#ifndef u_use_ramp
 uniform bool u_use_ramp;
+#endif
 uniform bool u_ramp_half_lambert;
 uniform float u_ramp_scale;
 uniform float u_ramp_v;
 uniform sampler2D u_ramp;           // nearest filter, clamp to edge, no mipmaps (texel i covers [i/W, (i+1)/W])
 
 uniform vec4 u_base_color_factor;
+#ifndef u_has_base_color_texture
 uniform bool u_has_base_color_texture;
+#endif
 uniform sampler2D u_base_color_texture;  // sRGB texture: sampling returns linear values
+#ifndef u_alpha_cutoff
 uniform float u_alpha_cutoff;       // glTF alphaMode MASK: discard below it; < 0 keeps every fragment
+#endif
 
+#ifndef u_specular
 uniform bool u_specular;
+#endif
 uniform float u_specular_threshold; // t
 uniform float u_specular_power;     // p
 uniform vec3 u_specular_color;
 
+#ifndef u_rim
 uniform bool u_rim;
+#endif
 uniform vec2 u_rim_range;           // (r0, r1)
 uniform vec3 u_rim_color;
 
+#ifndef u_flat_normals
 uniform bool u_flat_normals;        // primitive without NORMAL: face normals from screen derivatives (glTF rule)
+#endif
 
 // Styles past the bands (shaders/hatching.glsl, shaders/dither.glsl): 0 toon, 1 hatching, 2 1-bit dither.
+#ifndef u_style
 uniform int u_style;
+#endif
 #include "hatching.glsl"
 #include "dither.glsl"
 
@@ -60,7 +78,7 @@ void main()
     vec4 base = u_base_color_factor * v_color;
     if (u_has_base_color_texture)
         base *= texture(u_base_color_texture, v_uv);
-    if (base.a < u_alpha_cutoff)
+    if (u_alpha_cutoff >= 0.0 && base.a < u_alpha_cutoff)
         discard;
 
     vec3 N = u_flat_normals ? cross(dFdx(v_world_position), dFdy(v_world_position)) : v_world_normal;

@@ -7,7 +7,12 @@ turntable or a before/after pair reuses everything.
 
 Shader assembly, the one rule: stage files are ``*.vert``, ``*.geom``, ``*.frag``; ``*.glsl`` files are includes.
 A line ``#include "name.glsl"`` in a stage is replaced by that file's text (moderngl's ``Context.includes``, a
-plain text substitution before compiling). Nothing else is rewritten: every switch is a uniform.
+plain text substitution before compiling). The one other edit: the toon surface and the hull are compiled once per
+set of fixed switches, each a ``#define NAME VALUE`` line after ``#version`` for a uniform the stage declares inside
+``#ifndef NAME`` (the switches of the frame and of the item: style, specular, rim, base texture, ramp, alpha mask,
+flat normals, outline encoding and width space). llvmpipe runs both sides of every branch, even a uniform one, so
+an unused style or texture look-up cost as much as a used one; fixed, the compiler drops it (half the CPU of an
+interactive frame). The pictures are the same: the code that runs is the code the uniform would have picked.
 
 Passes, in order (each optional but the first): toon surface (colour and depth, plus the view normal when edges
 are asked for), screen-space edges from depth and normal, inverted hull (front faces culled), geometry-shader
@@ -60,6 +65,7 @@ _PROGRAMS = {
     "encode": ("fullscreen.vert", None, "srgb_encode.frag"),
     "normals": ("debug_normals.vert", "debug_normals.geom", "solid_color.frag"),
 }
+_SPECIALISED = ("toon", "hull")  # compiled per set of fixed switches (Renderer._program), not once
 # Values of attributes a primitive lacks (bound as one-element per-instance buffers).
 _ATTRIBUTE_DEFAULTS = {
     "in_normal": (0.0, 0.0, 1.0),
@@ -202,8 +208,8 @@ class RenderOptions:
 
 @dataclass(eq=False)
 class _GpuItem:
-    toon: moderngl.VertexArray
-    hull: moderngl.VertexArray
+    streams: dict[str, tuple[moderngl.Buffer, str]]  # vertex attribute name -> (buffer, moderngl format)
+    index_buffer: moderngl.Buffer
     normals: moderngl.VertexArray
     silhouette: moderngl.VertexArray | None
     texture: moderngl.Texture | None
@@ -220,6 +226,8 @@ class _GpuItem:
     flat: bool
     #: the vertex buffers by attribute name ("in_normal", "in_color", ...): a viewer rewrites them in place
     buffers: dict[str, moderngl.Buffer] = field(default_factory=dict)
+    #: VAOs of the specialised toon / hull programs drawing this item, by (program name, fixed switches)
+    vertex_arrays: dict[tuple, moderngl.VertexArray] = field(default_factory=dict)
 
 
 @dataclass(eq=False)
@@ -326,8 +334,11 @@ def _rgba8(image, what: str) -> np.ndarray:
 class Renderer:
     """An EGL OpenGL 3.3 context with the toonprep programs compiled; draws :class:`GpuScene` offscreen."""
 
-    def __init__(self) -> None:
-        """Create the context and compile shaders/; :class:`ToonprepError` if no context can be made."""
+    def __init__(self, fix_switches: bool = True) -> None:
+        """Create the context and compile shaders/; :class:`ToonprepError` if no context can be made.
+
+        ``fix_switches`` False keeps every switch of toon.frag / outline_hull.vert a uniform, as an engine would
+        (the same pictures, slower on a CPU rasteriser: the tests compare the two)."""
         self._mgl = moderngl = _import_moderngl()
         try:
             self.ctx = moderngl.create_context(standalone=True, backend="egl", require=330)
@@ -339,7 +350,10 @@ class Renderer:
         self._shader_dir = _shader_dir()
         for include in sorted(self._shader_dir.glob("*.glsl")):
             self.ctx.includes[include.name] = include.read_text()
-        self._programs = {name: self._compile(*stages) for name, stages in _PROGRAMS.items()}
+        self._programs = {name: self._compile(*stages) for name, stages in _PROGRAMS.items()
+                          if name not in _SPECIALISED}
+        self._specialised: dict[tuple, moderngl.Program] = {}  # (program name, fixed switches) -> program
+        self._fix_switches = fix_switches
         self._defaults = {
             name: self.ctx.buffer(np.asarray(value, dtype=np.float32).tobytes())
             for name, value in _ATTRIBUTE_DEFAULTS.items()
@@ -364,8 +378,14 @@ class Renderer:
         """GL_RENDERER of the context (e.g. "llvmpipe (LLVM 15.0.6, 256 bits)")."""
         return self.ctx.info["GL_RENDERER"]
 
-    def _compile(self, vertex: str, geometry: str | None, fragment: str) -> moderngl.Program:
-        sources = {name: (self._shader_dir / name).read_text() for name in (vertex, geometry, fragment) if name}
+    def _compile(self, vertex: str, geometry: str | None, fragment: str, fixed: tuple = ()) -> moderngl.Program:
+        """Link the stages; ``fixed`` ((name, GLSL value) pairs) become ``#define`` lines after each ``#version``."""
+        defines = "".join(f"#define {name} {value}\n" for name, value in fixed)
+        sources = {}
+        for name in (vertex, geometry, fragment):
+            if name:
+                version, _, rest = (self._shader_dir / name).read_text().partition("\n")
+                sources[name] = f"{version}\n{defines}{rest}"
         try:
             return self.ctx.program(
                 vertex_shader=sources[vertex],
@@ -423,9 +443,28 @@ class Renderer:
         scene._resources.append(buffer)
         return buffer
 
-    def _vertex_array(self, scene, program_name, streams, index_buffer=None) -> moderngl.VertexArray:
-        """VAO binding the attributes ``program_name`` uses: ``streams`` name -> (buffer, format); defaults else."""
-        program = self._programs[program_name]
+    def _program(self, scene: GpuScene, item: _GpuItem, name: str, switches: dict[str, Any]):
+        """Program ``name`` ("toon" or "hull") for the uniform values ``switches`` (bool, int, float or a 3-tuple),
+        and the VAO drawing ``item`` with it. The switches are compiled in (a program per set of values, made once,
+        as a VAO per item and set), or, with ``fix_switches`` False, set as uniforms of the one program."""
+        fixed = tuple(sorted(switches.items())) if self._fix_switches else ()
+        key = (name, fixed)
+        program = self._specialised.get(key)
+        if program is None:
+            defines = tuple((uniform, _glsl_literal(value)) for uniform, value in fixed)
+            program = self._specialised[key] = self._compile(*_PROGRAMS[name], fixed=defines)
+        vao = item.vertex_arrays.get(key)
+        if vao is None:
+            vao = item.vertex_arrays[key] = self._vertex_array(scene, program, item.streams, item.index_buffer)
+        if not fixed:
+            for uniform, value in switches.items():
+                _set(program, uniform, value)
+        return program, vao
+
+    def _vertex_array(self, scene, program, streams, index_buffer=None) -> moderngl.VertexArray:
+        """VAO binding the attributes ``program`` (a name of _PROGRAMS, or a program) uses: ``streams`` name ->
+        (buffer, format); defaults else."""
+        program = self._programs[program] if isinstance(program, str) else program
         content = []
         for name in ("in_position", *_ATTRIBUTE_DEFAULTS):
             if program.get(name, None) is None:
@@ -489,8 +528,8 @@ class Renderer:
         require(factor.shape == (4,) and bool(np.isfinite(factor).all()),
                 f"draw item {index}: base_color_factor must be 4 finite numbers")
         return _GpuItem(
-            toon=self._vertex_array(scene, "toon", streams, index_buffer),
-            hull=self._vertex_array(scene, "hull", streams, index_buffer),
+            streams=streams,
+            index_buffer=index_buffer,
             normals=self._vertex_array(scene, "normals", streams),
             silhouette=silhouette,
             texture=texture,
@@ -659,27 +698,40 @@ class Renderer:
         return auto_samples(scene.triangles, width * height, self.ctx.max_samples)
 
     def _draw_surfaces(self, scene, options, view, view_projection, eye) -> None:
-        mgl, program = self._mgl, self._programs["toon"]
+        from toonprep.preview import styles
+
+        mgl = self._mgl
+        require(options.style in styles.STYLES, f"style must be one of {', '.join(styles.STYLES)}")
+        require(options.dither in styles.DITHERS, f"dither must be one of {', '.join(styles.DITHERS)}")
+        frame = {"u_style": styles.STYLES.index(options.style), "u_specular": bool(options.specular),
+                 "u_rim": bool(options.rim)}
         light = np.asarray(options.light_direction, dtype=np.float64)
-        _set(program, "u_view_projection", view_projection)
-        _set(program, "u_view_rotation", view[:3, :3])
-        _set(program, "u_light_direction", tuple(light / np.linalg.norm(light)))
-        _set(program, "u_light_color", tuple(float(v) for v in options.light_color))
-        _set(program, "u_camera_position", eye)
-        _set(program, "u_bands", int(options.bands))
-        _set(program, "u_ambient", float(options.ambient))
-        _set(program, "u_specular", bool(options.specular))
-        _set(program, "u_specular_threshold", float(options.specular_threshold))
-        _set(program, "u_specular_power", float(options.specular_power))
-        _set(program, "u_specular_color", _srgb_to_linear(options.specular_color))
-        _set(program, "u_rim", bool(options.rim))
-        _set(program, "u_rim_range", tuple(float(v) for v in options.rim_range))
-        _set(program, "u_rim_color", _srgb_to_linear(options.rim_color))
-        _set(program, "u_base_color_texture", 0)
-        _set(program, "u_ramp", 1)
-        self._set_style(program, options)
         shared_ramp = (options.ramp, self._options_ramp(options.ramp)) if options.ramp is not None else None
+        prepared: set[int] = set()
         for item in scene.items:
+            ramp = shared_ramp or item.ramp
+            switches = {**frame, "u_has_base_color_texture": item.texture is not None, "u_use_ramp": ramp is not None,
+                        "u_flat_normals": item.flat}
+            if item.alpha_cutoff < 0.0:
+                switches["u_alpha_cutoff"] = -1.0
+            program, vertex_array = self._program(scene, item, "toon", switches)
+            if id(program) not in prepared:  # the frame's uniforms, once per program drawn
+                prepared.add(id(program))
+                _set(program, "u_view_projection", view_projection)
+                _set(program, "u_view_rotation", view[:3, :3])
+                _set(program, "u_light_direction", tuple(light / np.linalg.norm(light)))
+                _set(program, "u_light_color", tuple(float(v) for v in options.light_color))
+                _set(program, "u_camera_position", eye)
+                _set(program, "u_bands", int(options.bands))
+                _set(program, "u_ambient", float(options.ambient))
+                _set(program, "u_specular_threshold", float(options.specular_threshold))
+                _set(program, "u_specular_power", float(options.specular_power))
+                _set(program, "u_specular_color", _srgb_to_linear(options.specular_color))
+                _set(program, "u_rim_range", tuple(float(v) for v in options.rim_range))
+                _set(program, "u_rim_color", _srgb_to_linear(options.rim_color))
+                _set(program, "u_base_color_texture", 0)
+                _set(program, "u_ramp", 1)
+                self._set_style(program, options)
             if item.double_sided:
                 self.ctx.disable(mgl.CULL_FACE)
             else:
@@ -689,19 +741,15 @@ class Renderer:
             _set(program, "u_model", item.model)
             _set(program, "u_normal_matrix", item.normal_matrix)
             _set(program, "u_base_color_factor", item.base_color_factor)
-            _set(program, "u_has_base_color_texture", item.texture is not None)
-            _set(program, "u_alpha_cutoff", item.alpha_cutoff)
-            _set(program, "u_flat_normals", item.flat)
+            _set(program, "u_alpha_cutoff", item.alpha_cutoff)  # (a fixed -1.0 where the item has no mask)
             if item.texture is not None:
                 item.texture.use(0)
-            ramp = shared_ramp or item.ramp
-            _set(program, "u_use_ramp", ramp is not None)
             if ramp is not None:
                 _set(program, "u_ramp_half_lambert", bool(ramp[0].half_lambert))
                 _set(program, "u_ramp_scale", float(ramp[0].scale))
                 _set(program, "u_ramp_v", float(ramp[0].v))
                 ramp[1].use(1)
-            item.toon.render()
+            vertex_array.render()
 
     def _draw_edges(self, targets, options, camera, color) -> None:
         mgl, program = self._mgl, self._programs["edges"]
@@ -723,26 +771,33 @@ class Renderer:
         self.ctx.disable(mgl.BLEND)
 
     def _draw_hulls(self, scene, options, view, projection, eye, height, color) -> None:
-        mgl, program = self._mgl, self._programs["hull"]
-        scaling = options.outline_distance_scaling or (0.0, 1.0, 1.0)
-        _set(program, "u_view", view)
-        _set(program, "u_projection", projection)
-        _set(program, "u_camera_position", eye)
-        _set(program, "u_viewport_height", float(height))
-        _set(program, "u_outline_width", float(options.outline_width))
-        _set(program, "u_outline_screen_space", options.outline_width_space == "screen")
-        _set(program, "u_distance_scaling", tuple(float(v) for v in scaling))
-        _set(program, "u_color", color)
+        mgl = self._mgl
+        scaling = options.outline_distance_scaling
+        frame = {"u_outline_screen_space": options.outline_width_space == "screen"}
+        if not scaling or float(scaling[0]) <= 0.0:
+            frame["u_distance_scaling"] = (0.0, 1.0, 1.0)
         self.ctx.enable(mgl.CULL_FACE)
         self.ctx.cull_face = "front"
+        prepared: set[int] = set()
         for item in scene.items:
+            switches = {**frame, "u_outline_encoding": int(item.outline_encoding),
+                        "u_outline_tangent_space": bool(item.outline_tangent_space),
+                        "u_outline_unorm": bool(item.outline_unorm)}
+            program, vertex_array = self._program(scene, item, "hull", switches)
+            if id(program) not in prepared:  # the frame's uniforms, once per program drawn
+                prepared.add(id(program))
+                _set(program, "u_view", view)
+                _set(program, "u_projection", projection)
+                _set(program, "u_camera_position", eye)
+                _set(program, "u_viewport_height", float(height))
+                _set(program, "u_outline_width", float(options.outline_width))
+                if scaling:
+                    _set(program, "u_distance_scaling", tuple(float(v) for v in scaling))
+                _set(program, "u_color", color)
             self.ctx.front_face = "ccw" if item.winding > 0 else "cw"
             _set(program, "u_model", item.model)
             _set(program, "u_normal_matrix", item.normal_matrix)
-            _set(program, "u_outline_encoding", item.outline_encoding)
-            _set(program, "u_outline_tangent_space", item.outline_tangent_space)
-            _set(program, "u_outline_unorm", item.outline_unorm)
-            item.hull.render()
+            vertex_array.render()
 
     def _draw_normal_lines(self, scene, options, view_projection) -> None:
         program = self._programs["normals"]
@@ -763,9 +818,6 @@ class Renderer:
         """Uniforms and textures of hatching.glsl / dither.glsl (units 4 and 5, always bound: distinct types)."""
         from toonprep.preview import styles
 
-        require(options.style in styles.STYLES, f"style must be one of {', '.join(styles.STYLES)}")
-        require(options.dither in styles.DITHERS, f"dither must be one of {', '.join(styles.DITHERS)}")
-        _set(program, "u_style", styles.STYLES.index(options.style))
         _set(program, "u_tam", 4)
         _set(program, "u_blue_noise", 5)
         _set(program, "u_ink_color", _srgb_to_linear(options.ink_color))
@@ -860,6 +912,17 @@ def _gl_call(name: str) -> None:
         _gl_functions[name] = function
     if _gl_functions[name] is not None:
         _gl_functions[name]()
+
+
+def _glsl_literal(value) -> str:
+    """A switch's value as a GLSL constant: bool, int, float (float32, exactly) or a 3-tuple of floats (vec3)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(float(np.float32(value)))
+    return "vec3(" + ", ".join(_glsl_literal(float(v)) for v in value) + ")"
 
 
 def _check_options(options: RenderOptions, max_samples: int) -> tuple[int, int]:
