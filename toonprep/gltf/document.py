@@ -5,15 +5,17 @@ the bytes of the buffer views toonprep itself adds ("owned" views, named ``"toon
 in place: a buffer or an owned view is ``bytes`` or a read-only ``memoryview`` (a .glb's BIN chunk and the owned
 views lifted out of it are views of the file's bytes, not copies), replaced whole when it changes. Loading and saving
 with no edit gives equal JSON and, for .glb, the same BIN bytes. New data never rewrites existing bytes: owned
-views are appended after the original data when saving. Owned views and accessors that nothing references any
-more are dropped on save, and a file written by toonprep has its owned views lifted back out on load, so running
-a step twice gives the same file as running it once.
+views are appended after the original data when saving. Accessors added since load that hold the same content are
+written once (primitives that share vertex accessors get one new accessor, not one copy each). Owned views and
+accessors that nothing references any more are dropped on save, and a file written by toonprep has its owned views
+lifted back out on load, so running a step twice gives the same file as running it once.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
+import json
 import os
 import urllib.parse
 from collections.abc import Iterator, Mapping
@@ -67,6 +69,7 @@ class Document:
         self.from_glb = False  # read from a GLB (its data-URI images stay as they are in a GLB output)
         self.notes: list[str] = []  # things the user should hear about (decoded compression, ...)
         self._owned: dict[int, bytes | memoryview] = {}
+        self._added: list[dict[str, Any]] = []  # the accessor dicts add_accessor made (merged on save when equal)
 
     def __deepcopy__(self, memo: dict[int, Any]) -> Document:
         """A copy whose JSON and notes are copied; buffers and owned views are shared, as they are immutable
@@ -380,6 +383,7 @@ class Document:
             accessor["min"], accessor["max"] = acc.value_bounds(values)
         accessors = self.json.setdefault("accessors", [])
         accessors.append(accessor)
+        self._added.append(accessor)
         return len(accessors) - 1
 
     def use_extension(self, name: str, required: bool = False) -> None:
@@ -438,7 +442,9 @@ class Document:
 
     # ----------------------------------------------------------------------------------------------- pruning
     def collect_garbage(self) -> None:
-        """Drop owned accessors and owned bufferViews that nothing references any more."""
+        """Merge the equal accessors added since load (:meth:`_share_added_accessors`), then drop owned accessors
+        and owned bufferViews that nothing references any more. Accessor indices after it are the saved ones."""
+        self._share_added_accessors()
         used = {value for _, _, value in _accessor_refs(self.json)}
         dead = [
             i
@@ -448,6 +454,40 @@ class Document:
         self._remove_accessors(set(dead))
         used_views = {value for _, _, value in _view_refs(self.json)}
         self.remove_buffer_views({i for i in self._owned if i not in used_views})
+
+    def _share_added_accessors(self) -> None:
+        """Content-addressed new accessors: of the accessors :meth:`add_accessor` made that hold equal bytes with an
+        equal accessor (componentType, type, normalized, count, min/max) and bufferView layout (target, byteStride),
+        and that are used in the same roles (:func:`_accessor_roles`: e.g. all only as ``COLOR_0``), every reference
+        (attributes, morph targets, indices, toonprep records, ...) names the first (lowest index); the others are
+        left unreferenced for :meth:`collect_garbage` to drop. So primitives sharing one vertex buffer get one new
+        accessor per distinct content, and no accessor gets a second role (two zero-filled sets of one primitive stay
+        two: Draco, for one, cannot carry an accessor used as two attributes). The input's own accessors (those a
+        previous toonprep run wrote included) are never merged or changed. Bytes are hashed only where two candidates
+        agree on all the rest, length included, then compared in full (a dict keyed by the bytes)."""
+        accessors, views = self.json.get("accessors", []), self.json.get("bufferViews", [])
+        added = {id(a) for a in self._added}
+        roles = _accessor_roles(self.json)
+        groups: dict[tuple[str, str, tuple[str, ...], int], list[int]] = {}
+        for i, accessor in enumerate(accessors):
+            view = accessor.get("bufferView")
+            if id(accessor) not in added or view not in self._owned or "sparse" in accessor:
+                continue
+            layout = {k: v for k, v in views[view].items() if k not in ("buffer", "byteOffset", "byteLength")}
+            key = (_canonical({k: v for k, v in accessor.items() if k != "bufferView"}), _canonical(layout),
+                   tuple(sorted(roles.get(i, ()))), len(self._owned[view]))
+            groups.setdefault(key, []).append(i)
+        first: dict[int, int] = {}
+        for members in groups.values():
+            if len(members) > 1:
+                by_bytes: dict[bytes, int] = {}
+                for i in members:  # add_buffer_view stores bytes: bytes() of them is the same object, no copy
+                    kept = by_bytes.setdefault(bytes(self._owned[accessors[i]["bufferView"]]), i)
+                    if kept != i:
+                        first[i] = kept
+        if first:
+            for holder, key, value in list(_accessor_refs(self.json)):
+                holder[key] = first.get(value, value)
 
     def _remove_accessors(self, dead: set[int]) -> None:
         """Delete accessors ``dead`` and renumber every reference; refused, before any change, where a toonprep record
@@ -874,6 +914,36 @@ def _merge_buffers(
 
 
 RefSite = tuple[Any, Any, int]
+
+
+def _canonical(item: dict[str, Any]) -> str:
+    """``item`` as JSON text with sorted keys: equal for equal dicts whatever their key order."""
+    return json.dumps(item, sort_keys=True, separators=(",", ":"))
+
+
+def _accessor_roles(gltf: dict[str, Any]) -> dict[int, set[str]]:
+    """Accessor -> the roles primitives use it in: an attribute's name, ``target NAME`` for a morph target,
+    ``indices``, ``record KEY`` for an entry of ``extras.toonprep``."""
+    roles: dict[int, set[str]] = {}
+
+    def put(index: Any, role: str) -> None:
+        if isinstance(index, int):
+            roles.setdefault(index, set()).add(role)
+
+    for mesh in gltf.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            for name, index in prim.get("attributes", {}).items():
+                put(index, name)
+            put(prim.get("indices"), "indices")
+            for target in prim.get("targets", []):
+                for name, index in target.items():
+                    put(index, f"target {name}")
+            extras = prim.get("extras")
+            records = extras.get(OWNED) if isinstance(extras, dict) else None
+            for name, entry in records.items() if isinstance(records, dict) else ():
+                if isinstance(entry, dict):
+                    put(entry.get("accessor"), f"record {name}")
+    return roles
 
 
 def _accessor_refs(gltf: dict[str, Any]) -> Iterator[RefSite]:
