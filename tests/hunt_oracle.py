@@ -7,7 +7,7 @@ toonprep's reader cannot hide the same bug in its writer. Draco primitives are d
 :func:`compare` checks that an output keeps what an input held, by *meaning*, not by index: a primitive's
 attributes are compared by semantic (accessors may be renumbered, re-encoded or moved), morph targets by target and
 semantic, animation samplers, skins and images by their decoded content, and every other object by its JSON with
-toonprep's own marks (``extras.toonprep``, the normal layers' start attributes ``_TOONPREP_NORMAL_START_k``, the
+toonprep's own marks (``extras.toonprep``, the attributes it keeps for itself ``_TOONPREP_*``, the
 nodes and meshes it adds) taken out. :class:`Allowance` says what
 toonprep was asked to write, so it may differ.
 """
@@ -26,8 +26,10 @@ from typing import Any
 import numpy as np
 
 OWNED = "toonprep"
-#: Where a normal layer starts (toonprep.steps.normal_layers): toonprep's record, rewritten by every layer rerun.
-LAYER_START = re.compile(r"_TOONPREP_NORMAL_START_[0-9]+")
+#: Attributes toonprep keeps for itself (toonprep.steps.kept_attributes): where a normal layer starts
+#: (_TOONPREP_NORMAL_START_k, rewritten by every layer rerun) and the channels a bake replaced
+#: (_TOONPREP_OUTLINE_ORIGINAL_*, _TOONPREP_MASKS_ORIGINAL_*, in morph targets too): toonprep's records.
+LAYER_START = re.compile(r"_TOONPREP_[A-Za-z0-9_]+")
 _DTYPES = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 _SHAPES = {"SCALAR": (1, 1), "VEC2": (2, 1), "VEC3": (3, 1), "VEC4": (4, 1), "MAT2": (2, 2), "MAT3": (3, 3),
            "MAT4": (4, 4)}
@@ -204,10 +206,12 @@ def primitive_content(asset: Asset, mesh: int, index: int) -> dict[str, Any]:
     indices = draco.get("indices")
     if indices is None and "indices" in prim:
         indices = decode_accessor(asset, prim["indices"])
-    targets = [{name: decode_accessor(asset, a) for name, a in target.items()} for target in prim.get("targets", [])]
+    own_targets = [{name: a for name, a in target.items() if not LAYER_START.fullmatch(name)}
+                   for target in prim.get("targets", [])]
+    targets = [{name: decode_accessor(asset, a) for name, a in target.items()} for target in own_targets]
     meta = {name: accessor_meta(asset, a) for name, a in own.items()}
     meta["indices"] = accessor_meta(asset, prim["indices"]) if "indices" in prim else {}
-    for t, target in enumerate(prim.get("targets", [])):
+    for t, target in enumerate(own_targets):
         meta.update({f"{name} (morph target {t})": accessor_meta(asset, a) for name, a in target.items()})
     rest = strip_owned({k: v for k, v in prim.items() if k not in ("attributes", "indices", "targets")})
     extensions = {k: v for k, v in rest.get("extensions", {}).items() if k not in DECODED_EXTENSIONS}

@@ -70,7 +70,7 @@ def test_masks_written_in_the_guilty_gear_channels(tmp_path):
     assert width.min() >= 0.2 - 1 / 255 and width.max() <= 1.0 and width.min() < 0.5  # box corners: thin
     assert ball.json["extras"]["toonprep"]["masks"] == {
         "channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a", "accessor": ball.attributes["COLOR_0"],
-        "extras_created": True}
+        "extras_created": True, "order": 0}
     steps = load(out).recorded_steps()
     assert steps[-1]["name"] == "bake-masks" and steps[-1]["options"]["rays"] == 128
     assert report["components"] == {"offset": "r", "width": "a"}
@@ -143,7 +143,10 @@ def test_data_in_the_set_needs_overwrite_and_comes_back(tmp_path, capsys):
     assert main(["bake-masks", str(source), "-o", str(out), "--shadow-offset", "ao", "--overwrite", "-q"]) == 0
     ball = load(out).primitives()[0]
     kept = ball.json["extras"]["toonprep"]["masks.original.COLOR_0"]
-    assert np.allclose(ball.doc.read_accessor(kept["accessor"]), colors.astype(np.float32))
+    assert kept == {"attribute": "_TOONPREP_MASKS_ORIGINAL_COLOR_0", "channel": "COLOR_0", "position": 2}
+    assert list(ball.attributes)[-1] == kept["attribute"]  # a vertex attribute, after the others
+    assert np.allclose(ball.doc.read_accessor(ball.attributes[kept["attribute"]]), colors.astype(np.float32))
+    assert validator.new_issues(validator.validate(source), validator.validate(out), unused=True) == []
     assert np.allclose(color(ball)[:, 1:], colors[:, 1:].astype(np.float32))  # only R written
     doc = load(out)
     remove(doc)

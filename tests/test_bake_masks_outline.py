@@ -214,7 +214,9 @@ def test_a_masks_rebake_under_the_outline_bake_is_the_one_that_stays(model, tmp_
     assert not np.array_equal(latest, first)  # the two masks differ: the test can tell them apart
     assert np.array_equal(alpha_codes(a3), latest)  # the live set's alpha: the re-bake's width
     doc = load(a3)
-    kept = [p.json["extras"]["toonprep"]["outline_normals.original.COLOR_0"]["accessor"] for p in doc.primitives()]
+    records = [(p, p.json["extras"]["toonprep"]["outline_normals.original.COLOR_0"]) for p in doc.primitives()]
+    assert all(entry["attribute"] == "_TOONPREP_OUTLINE_ORIGINAL_COLOR_0" for _, entry in records)  # kept by name
+    kept = [p.attributes[entry["attribute"]] for p, entry in records]
     assert np.array_equal(np.concatenate([np.rint(doc.read_accessor(k)[:, 3] * 255) for k in kept]), latest)
     outputs = [a1, a2, a3]
     if then == "retarget":

@@ -342,3 +342,26 @@ def test_plugin_keeps_the_normal_layer_starts_off_the_gpu(site, tmp_path):
     assert starts["without"] == [["_toonprep_normal_start_0"]] * 3
     assert starts["with"] == [[]] * 3
     assert all("normal" in m["attributes"] for m in result.results["with"]["meshes"])
+
+
+def test_plugin_keeps_the_channels_a_bake_replaced_off_the_gpu(site, tmp_path):
+    """The tangent preset over a TANGENT a morph target moves keeps the replaced TANGENT and its deltas as
+    _TOONPREP_OUTLINE_ORIGINAL_TANGENT (what removing the bake puts back): GLTFLoader alone gives it to the
+    geometry (and the plugin of before loaded its deltas as a morph channel); the plugin deletes it and loads no
+    morph channel of it; the baked TANGENT stays."""
+    base, files = site
+    doc = load(ROOT / "tests" / "references" / "originals_v1" / "input.glb")
+    step_module("bake-outline-normals").apply(doc, options_from_dict("bake-outline-normals",
+                                                                     {"preset": "tangent", "overwrite": True}))
+    doc.save(files / "kept.glb")
+    assert "_TOONPREP_OUTLINE_ORIGINAL_TANGENT" in doc.json["meshes"][1]["primitives"][0]["targets"][0]
+    actions = [{"wait": "window.ready === true"}]
+    for label, plugin in (("with", True), ("without", False)):
+        actions.append({"eval": f"T.load('/m/kept.glb', {json.dumps({'plugin': plugin})})", "name": label})
+    result = browser.run(base + "index.html", actions, out_dir=tmp_path)
+    assert result.console_errors == []
+    kept = "_toonprep_outline_original_tangent"
+    meshes = {label: result.results[label]["meshes"] for label in ("with", "without")}
+    assert [kept in m["attributes"] for m in meshes["without"]] == [False, True]  # the Cube had a TANGENT
+    assert [kept in m["attributes"] or kept in m["morphChannels"] for m in meshes["with"]] == [False, False]
+    assert all("tangent" in m["attributes"] for m in meshes["with"])

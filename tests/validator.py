@@ -59,6 +59,13 @@ def problems(report: dict, unused: bool = False) -> Counter:
                    if issue["severity"] <= 1 or unused and issue["code"] == "UNUSED_OBJECT")
 
 
+def unused_data(report: dict) -> int:
+    """How many accessors and bufferViews the report calls unused (``UNUSED_OBJECT`` at ``/accessors/i`` or
+    ``/bufferViews/i``: data nothing in the file draws from; an attribute no material reads is not counted)."""
+    data = ("/accessors/", "/bufferViews/")
+    return sum(i["code"] == "UNUSED_OBJECT" and i.get("pointer", "").startswith(data) for i in report["issues"])
+
+
 def new_issues(before: dict | None, after: dict, unused: bool = False) -> list[str]:
     """Error/warning codes (``unused``: and UNUSED_OBJECT) that ``after`` has more often than ``before`` (None = a
     file with no issues)."""

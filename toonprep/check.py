@@ -17,6 +17,8 @@ For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped tha
 
 Normal layers, every primitive: a layer whose start attribute (``_TOONPREP_NORMAL_START_k``) a tool dropped is a
 ``layer`` finding: recoverable (by rerunning the layer from the current NORMAL), so it fails only with ``strict``.
+A channel a bake replaced whose kept attribute (``_TOONPREP_OUTLINE_ORIGINAL_*``, ``_TOONPREP_MASKS_ORIGINAL_*``) a
+tool dropped is a ``record`` finding (removing the bake cannot put it back), failing only with ``strict``.
 A toonprep record naming an accessor that is gone or is no longer the one it kept (a tool pruned or renumbered the
 accessors) is a ``record`` finding, likewise only failing with ``strict``.
 
@@ -322,6 +324,7 @@ def _check_masks(doc: Document, prim: Primitive, painted: bool, outline: Any, fi
 def _check_layer_starts(prim: Primitive, strict: bool, findings: list[Finding]) -> None:
     """Every normal layer recorded in the primitive still has its start attribute (``_TOONPREP_NORMAL_START_k``;
     gltfpack drops them and keeps the records). A lost start is recoverable, so it warns (``strict``: fails)."""
+    from .steps.channel_safety import dropped_original  # likewise a bake's kept original (_TOONPREP_*_ORIGINAL_*)
     from .steps.normal_layers import _dropped  # the rule normal_layers itself adopts dropped starts by
 
     extras = prim.json.get("extras")
@@ -332,6 +335,10 @@ def _check_layer_starts(prim: Primitive, strict: bool, findings: list[Finding]) 
                                     "is gone, a later tool dropped it): recoverable only by rerunning it from the "
                                     "current NORMAL, which then stacks on the edits above it instead of replacing "
                                     "its own", fails=strict))
+        elif dropped_original(prim, key, entry):
+            findings.append(Finding("record", prim.label, f"{key!r} lost the {entry.get('channel')} the bake replaced "
+                                    f"({entry['attribute']} is gone, a later tool dropped it): removing the bake "
+                                    "cannot put it back", fails=strict))
 
 
 def _check_records(doc: Document, prim: Primitive, steps: list[str], strict: bool, findings: list[Finding]) -> None:

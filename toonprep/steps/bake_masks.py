@@ -29,17 +29,19 @@ earlier bake-masks wrote it, or ``toonprep paint`` created the set and did not p
 holds data (vertex colours, a mask paint painted, bake-outline-normals' outline normal) needs ``overwrite``; the
 alpha of bake-outline-normals' COLOR target is a width, which the width mask may take
 (:mod:`toonprep.steps.channel_safety`: the two bakes share a set's alpha, in either order). The set as it
-was before the first bake is kept in ``primitive.extras.toonprep["masks.original.COLOR_N"]`` (the same accessor,
-no copy) and put back by :func:`remove` or when a later bake writes another set (under a later outline bake,
-:func:`remove` puts the alpha back and hands the outline bake the set as it was, so it gives back the input when
-removed too; :func:`take_back` keeps the width when the outline bake is removed first). A re-bake into a set a
-later outline bake took writes the masks into the set that bake keeps to put back (``outline_normals.original.
-COLOR_N``, :func:`toonprep.steps.channel_safety.masks_under_outline`) and the width into the live alpha, so moving
-or removing the outline bake brings back the latest masks (:func:`_store_under_outline`). What the bake wrote is
-recorded in
-``primitive.extras.toonprep.masks`` = ``{"channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a",
-"accessor": k}`` (k: the set's values as baked: the set's own accessor, or a copy where vertices painted since keep
-their paint); a mask an earlier bake wrote and this one does not stays recorded. The previewer reads it.
+was before the first bake is kept as the vertex attribute ``_TOONPREP_MASKS_ORIGINAL_COLOR_N``, which
+``primitive.extras.toonprep["masks.original.COLOR_N"]`` names (the same accessor, no copy;
+:mod:`toonprep.steps.channel_safety`), and put back by :func:`remove` or when a later bake writes another set (under
+a later outline bake, :func:`remove` puts the alpha back and hands the outline bake the set as it was, so it gives
+back the input when removed too; :func:`take_back` keeps the width when the outline bake is removed first). A
+re-bake into a set a later outline bake took writes the masks into the set that bake keeps to put back
+(``outline_normals.original.COLOR_N``, :func:`toonprep.steps.channel_safety.masks_under_outline`) and the width
+into the live alpha, so moving or removing the outline bake brings back the latest masks
+(:func:`_store_under_outline`). What the bake wrote is recorded in ``primitive.extras.toonprep.masks`` =
+``{"channel": "COLOR_0", "components": "ra", "offset": "r", "width": "a", "accessor": k, "order": 0}`` (order:
+:func:`toonprep.steps.channel_safety.bake_order`; k: the set's values as baked: the set's own accessor, or a copy
+where vertices painted since keep their paint); a mask an earlier bake wrote and this one does not stays recorded.
+The previewer reads it.
 Layering: on a re-bake, a vertex whose component no longer holds the baked value (someone painted it since) keeps
 its paint unless ``overwrite``; the others get the new bake. So a re-bake with the same options gives the same file
 byte for byte, and paint over a bake survives re-baking.
@@ -63,17 +65,22 @@ from toonprep.gltf import Document, Primitive
 from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
 from toonprep.steps.channel_safety import (
     MASKS_RECORD,
+    bake_order,
     describe_data,
     insert_key,
+    kept_originals,
     masks_original_to_outline,
     masks_record,
     masks_under_outline,
+    migrate_originals,
     neutral_set,
     next_color_set,
     outline_channels,
+    pack_originals,
     painted_mask,
     release_entries,
-    toonprep_entry,
+    stamp_order,
+    unpack_originals,
 )
 
 NAME = "bake-masks"
@@ -247,6 +254,7 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
         for k, prim in enumerate(members):
             part = {name: values[offsets[k]:offsets[k + 1]] for name, values in masks.items()}
             rows.append(_store(prim, plan, options, part))
+    migrate_originals(doc)  # originals an older version kept by accessor only, on primitives not baked here too
     doc.record_step(NAME, dataclasses.asdict(options))
     return {
         "primitives": rows,
@@ -266,11 +274,10 @@ def _normals(prim: Primitive) -> np.ndarray:
 
 
 def _original(prim: Primitive, channel: str) -> dict[str, Any] | None:
-    """The set as it was before the first bake (``extras.toonprep["masks.original.COLOR_N"]``), where whole."""
-    entry = toonprep_entry(prim, _ORIGINAL + channel)
-    if entry is not None and isinstance(entry.get("accessor"), int) and isinstance(entry.get("position"), int):
-        return entry
-    return None
+    """The set as it was before the first bake (``extras.toonprep["masks.original.COLOR_N"]``, kept as the vertex
+    attribute ``_TOONPREP_MASKS_ORIGINAL_COLOR_N``: :func:`toonprep.steps.channel_safety.kept_originals`), where
+    whole: ``{"accessor": i, "channel": "COLOR_N", "position": k}``."""
+    return kept_originals(prim, RECORD).get(_ORIGINAL + channel)
 
 
 def _occupied(prim: Primitive, channel: str, component: int, mask_name: str) -> str | None:
@@ -379,10 +386,12 @@ def _goes_with_the_bake(prim: Primitive, record: dict[str, Any]) -> bool:
 
 def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.ndarray]) -> dict[str, Any]:
     """Write the masks into the primitive (see the module docstring); returns its report row."""
+    unpack_originals(prim)  # the kept originals by accessor while the bake works (attributes again at the end)
     record = masks_record(prim)
     if record is not None and (record["channel"] != plan.channel or plan.channel not in prim.attributes):
         _unbake(prim)  # the bake moves to another set (the old one goes back as it was), or its set is gone
         record = None  # (an outline bake that held it was removed): a fresh bake, nothing painted to keep
+    sequence = bake_order(prim)
     created = "extras" not in prim.json or (record or {}).get("extras_created") is True
     channel, n = plan.channel, prim.vertex_count
     had = channel in prim.attributes
@@ -424,6 +433,8 @@ def _store(prim: Primitive, plan: Plan, options: Options, masks: dict[str, np.nd
                      **{mask: layout[mask] for mask in ("offset", "width") if mask in layout}, "accessor": baked}
     if created:
         owned[RECORD]["extras_created"] = True
+    stamp_order(prim, sequence, RECORD)
+    pack_originals(prim)
     row = {"mesh": prim.mesh_index, "primitive": prim.index, "label": prim.label, "vertices": n,
            "channel": channel, "kept_painted": kept}
     for mask, component in plan.components.items():
@@ -526,7 +537,10 @@ def remove(doc: Document) -> dict[str, Any]:
     for prim in doc.primitives(triangles_only=False):
         if masks_record(prim) is not None:
             count += 1
+            unpack_originals(prim)
             kept += _unbake(prim)
+            pack_originals(prim)
+    migrate_originals(doc)
     doc.unrecord_step(NAME)
     return {"primitives": count, "kept_painted": kept}
 

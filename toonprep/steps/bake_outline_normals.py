@@ -57,10 +57,13 @@ material has a normal texture. A COLOR set that is constant white (exporters' de
 created for a width mask holds no such data, nor a set that holds only masks toonprep wrote (bake-masks', white
 elsewhere: :func:`toonprep.steps.channel_safety.holds_only_masks`; its width in alpha is kept, a bake-masks mask in
 rgb is replaced and the report says so). Nothing is lost for good: the replaced channel (its accessor and its
-morph deltas, untouched) is kept in ``primitive.extras.toonprep["outline_normals.original.CHANNEL"]`` (and
-``...CHANNEL.target.T``) and put back, at its place among the attributes, when a later bake no longer writes that
-channel, or by :func:`remove`. What a run wrote is listed in ``primitive.extras.toonprep.outline_normals``; a rerun
-first undoes it (the same as :func:`remove` does for one primitive), so running twice gives the same file, and
+morph deltas, untouched) is kept as the vertex attribute ``_TOONPREP_OUTLINE_ORIGINAL_CHANNEL`` (of each morph
+target too), which ``primitive.extras.toonprep["outline_normals.original.CHANNEL"]`` (and ``...CHANNEL.target.T``)
+names (:mod:`toonprep.steps.channel_safety`: no accessor only extras name; files of older versions, which named the
+accessor, still read and are moved to this form), and put back, at its place among the attributes, when a later bake
+no longer writes that channel, or by :func:`remove`. What a run wrote is listed in
+``primitive.extras.toonprep.outline_normals``; a rerun first undoes it (the same as :func:`remove` does for one
+primitive), so running twice gives the same file, and
 replacing a channel once authorises its later re-bakes. What other steps did since stays theirs: a generated NORMAL
 that an edit replaced (``outline_normals.generated.NORMAL`` names the one bake wrote), and a higher COLOR/TEXCOORD
 set (the set bake leaves below it becomes neutral: white, zeros).
@@ -84,15 +87,21 @@ from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tan
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
 from toonprep.steps.channel_safety import (
+    bake_order,
     describe_data,
     holds_only_masks,
     insert_key,
+    kept_originals,
     masks_width_in_alpha,
+    migrate_originals,
     neutral_set,
     next_color_set,
+    pack_originals,
     painted_mask,
     release_entries,
+    stamp_order,
     superseded_masks,
+    unpack_originals,
 )
 
 NAME = "bake-outline-normals"
@@ -288,6 +297,7 @@ def apply(doc: Document, options: Options) -> dict[str, Any]:
             doc.notes.append(notes[-1])  # where a batch run lists what each file needs the user to hear
     results = _outline_by_scope(doc, prims, [job.normals for job in jobs], options, notes)
     rows = [_store(job, options, *results[i]) for i, job in enumerate(jobs)]
+    migrate_originals(doc)  # originals an older version kept by accessor only, on primitives not baked here too
     doc.record_step(NAME, dataclasses.asdict(options))
     changed = sum(row["changed"] for row in rows)
     written = sorted({row["channel"] for row in rows})
@@ -320,31 +330,23 @@ def remove(doc: Document) -> dict[str, Any]:
     for prim in doc.primitives(triangles_only=False):
         if _record(prim) is not None or _kept(prim):
             count += 1
+            unpack_originals(prim)
             masks = bake_masks.held_by_outline(prim, (_record(prim) or {}).get("channels", []))
             restored += _unbake(prim)[0]
             if masks is not None:
                 bake_masks.take_back(prim, *masks)  # bake-masks' width in the set's alpha stays
+            pack_originals(prim)
+    migrate_originals(doc)
     doc.unrecord_step(NAME)
     return {"primitives": count, "restored": restored}
 
 
 def _kept(prim: Primitive) -> dict[str, dict[str, Any]]:
-    """The replaced originals kept in ``primitive.extras.toonprep``: entries named ``outline_normals.original...``
-    ``{"accessor": i, "channel": name, "position": k[, "target": t]}`` (k: the key's place in the attributes or
-    target dict)."""
-    extras = prim.json.get("extras")
-    owned = extras.get("toonprep") if isinstance(extras, dict) else None
-    if not isinstance(owned, dict):
-        return {}
-    accessors, targets = len(prim.doc.json.get("accessors", [])), prim.target_count
-
-    def whole(v: Any) -> bool:  # an entry another tool damaged is ignored, not followed
-        index, target = v.get("accessor"), v.get("target", 0)
-        return (isinstance(index, int) and 0 <= index < accessors and isinstance(v.get("channel"), str)
-                and isinstance(v.get("position"), int) and isinstance(target, int)
-                and 0 <= target < max(targets, 1) and ("target" not in v or target < targets))
-
-    return {k: v for k, v in owned.items() if k.startswith(_ORIGINAL) and isinstance(v, dict) and whole(v)}
+    """The replaced originals kept in ``primitive.extras.toonprep``: entries named ``outline_normals.original...``,
+    as ``{"accessor": i, "channel": name, "position": k[, "target": t]}`` (k: the key's place in the attributes or
+    target dict; the record names the vertex attribute that holds accessor i:
+    :func:`toonprep.steps.channel_safety.kept_originals`)."""
+    return kept_originals(prim, RECORD)
 
 
 _ORIGINAL = f"{RECORD}.original."
@@ -767,6 +769,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, np.ndarray], groups: int,
            factors: dict[int | None, np.ndarray]) -> dict[str, Any]:
     prim, plan = job.prim, job.plan
+    unpack_originals(prim)  # the kept originals by accessor while the bake works (attributes again at the end)
+    sequence = bake_order(prim)
     view, targets = _restored(prim)
     created = "extras" not in prim.json or (_record(prim) or {}).get("extras_created") is True
     entries: dict[str, dict[str, Any]] = {RECORD: {}}
@@ -825,6 +829,8 @@ def _store(job: _Job, options: Options, outline: np.ndarray, morphed: dict[int, 
     items = [(k, v) for k, v in owned.items() if k not in entries]
     owned.clear()
     owned.update(items[:place] + list(entries.items()) + items[place:])
+    stamp_order(prim, sequence, RECORD)
+    pack_originals(prim)
     return _report_row(job, outline, groups, deltas, normal_deltas)
 
 

@@ -46,6 +46,7 @@ from toonprep.geometry.normals import vertex_normals
 from toonprep.gltf import Document, Primitive
 from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
 from toonprep.gltf.primitives import iter_primitives
+from toonprep.steps import kept_attributes
 
 LAYER_STEPS = ("transfer-normals", "edit-normals", "paint")
 PAINT = "paint"
@@ -206,12 +207,7 @@ def drop_starts(doc: Document) -> int:
     spends 12 bytes a vertex on each); returns how many were removed. The layer entries stay: a rerun on the file
     then starts each layer from the current NORMAL, with a warning (see the module docstring), instead of taking
     the layers for new ones."""
-    removed = 0
-    for prim in iter_primitives(doc, triangles_only=False):
-        for name in [name for name in prim.attributes if _START_NAME.fullmatch(name)]:
-            del prim.attributes[name]
-            removed += 1
-    return removed
+    return kept_attributes.drop(doc, _START_NAME)  # (the kept originals of the bakes: channel_safety.drop_originals)
 
 
 def _store_starts(prim: Primitive) -> None:
@@ -233,9 +229,7 @@ def _store_starts(prim: Primitive) -> None:
 
 def _dropped(prim: Primitive, key: str, entry: Any) -> bool:
     """Whether ``key`` is a layer whose entry names a start attribute the primitive does not have."""
-    return (key.partition(":")[0] in LAYER_STEPS and isinstance(entry, dict) and "accessor" not in entry
-            and isinstance(entry.get("attribute"), str)
-            and _START_NAME.fullmatch(entry["attribute"]) is not None and entry["attribute"] not in prim.attributes)
+    return key.partition(":")[0] in LAYER_STEPS and kept_attributes.dropped(prim.attributes, entry, _START_NAME)
 
 
 def _adopt_dropped_starts(doc: Document) -> None:

@@ -123,8 +123,12 @@ export function embeddedRamp(material) {
   return RAMPS.get(material);
 }
 
-/** Where a toonprep normal layer starts: for toonprep's reruns, no use to a renderer. */
-const LAYER_START = /^_TOONPREP_NORMAL_START_[0-9]+$/;
+/**
+ * What toonprep keeps for its own reruns and removals, no use to a renderer: where a normal layer starts
+ * (`_TOONPREP_NORMAL_START_k`) and the channels a bake replaced (`_TOONPREP_OUTLINE_ORIGINAL_*`,
+ * `_TOONPREP_MASKS_ORIGINAL_*`, with their morph deltas).
+ */
+const TOONPREP_KEPT = /^_TOONPREP_[A-Za-z0-9_]+$/;
 
 /**
  * GLTFLoader plugin (`loader.register((parser) => new ToonprepLoaderPlugin(parser))`).
@@ -135,8 +139,9 @@ const LAYER_START = /^_TOONPREP_NORMAL_START_[0-9]+$/;
  * BufferAttribute per target (zeros where a target has none), relative like glTF's. For COLOR_0 it replaces what
  * GLTFLoader puts for a target without COLOR_0 (the base colours themselves) by zeros. It also resolves each
  * material's embedded ramp (`material.userData.toonprep.ramp`) to a texture: `embeddedRamp(material)`. And it deletes
- * the normal-edit layers' start attributes (`_TOONPREP_NORMAL_START_k`, what a rerun of toonprep starts from) from
- * the geometry, so they are never uploaded to the GPU.
+ * the normal-edit layers' start attributes (`_TOONPREP_NORMAL_START_k`, what a rerun of toonprep starts from) and
+ * the channels a bake replaced (`_TOONPREP_OUTLINE_ORIGINAL_*`, `_TOONPREP_MASKS_ORIGINAL_*`, what removing the bake
+ * puts back) from the geometry, so they are never uploaded to the GPU.
  */
 export class ToonprepLoaderPlugin {
   constructor(parser) {
@@ -156,7 +161,7 @@ export class ToonprepLoaderPlugin {
           geometries.add(object.geometry);
           const primitive = this.parser.json.meshes[mapping.meshes].primitives[mapping.primitives];
           for (const name of Object.keys(primitive.attributes || {})) {
-            if (LAYER_START.test(name)) object.geometry.deleteAttribute(threeAttributeName(name));
+            if (TOONPREP_KEPT.test(name)) object.geometry.deleteAttribute(threeAttributeName(name));
           }
           pending.push(this._loadChannelMorphs(object.geometry, primitive));
         }
@@ -177,7 +182,7 @@ export class ToonprepLoaderPlugin {
     const names = new Set();
     for (const target of targets) for (const name of Object.keys(target)) names.add(name);
     for (const name of names) {
-      if (name === 'POSITION' || name === 'NORMAL') continue;
+      if (name === 'POSITION' || name === 'NORMAL' || TOONPREP_KEPT.test(name)) continue;
       const attribute = threeAttributeName(name);
       const base = geometry.attributes[attribute];
       if (!base) continue;
