@@ -15,8 +15,12 @@ Drag frames (a mouse button held): drawn without MSAA (llvmpipe's MSAA costs per
 (the renderer's thread draws the next frame while this one shows the last, :meth:`ToonWindow._render_drag`) and put
 into the X window through shared memory with the HUD as VTK last drew it blended over them
 (:mod:`toonprep.xpresent`; through VTK where that cannot be done). When a drag's frames took over 1.5 times
-:data:`DRAG_FRAME_BUDGET`, later drags render half the pixels a side. On release the still frame follows, through
-VTK, as ``toonprep preview`` renders it.
+:data:`DRAG_FRAME_BUDGET`, later drags render half the pixels a side, shown the same way with each pixel repeated
+(blocks of 2 x 2). On release the still frame follows, through VTK, as ``toonprep preview`` renders it.
+
+A display that goes away: before the window is open (VTK then falls back to an offscreen window), the constructor
+raises :class:`ToonprepError`; once it is open (Xlib's I/O error), the process ends with the CLI's one line
+``toonprep: error: ...`` and exit status 2 (:meth:`ToonWindow._display_lost`; paint's autosave stays).
 
 Mouse: left drag orbits, shift + left (or middle) drag pans, right drag or the wheel zooms, ctrl + left drag turns
 the light direction. :class:`toonprep.paint.window.PaintWindow` adds the brush on top (paint = view + brush).
@@ -67,25 +71,59 @@ _TIME_STEP = 1.0 / 30.0
 _STYLES = ("toon", "hatching", "dither")  # the order f cycles them (toonprep.preview.styles.STYLES)
 
 
+def _x11() -> bool:
+    """Whether windows here are X11 windows (Linux and the BSDs)."""
+    return sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd"))
+
+
+def _xlib() -> Any:
+    """libX11 (the one VTK loads too: handlers set here are the process's), or None where it is not found."""
+    global _XLIB
+    if _XLIB is None:
+        library = ctypes.util.find_library("X11")
+        if library is None:
+            return None
+        xlib = ctypes.CDLL(library)
+        xlib.XOpenDisplay.restype = ctypes.c_void_p
+        xlib.XOpenDisplay.argtypes = [ctypes.c_char_p]
+        xlib.XCloseDisplay.argtypes = [ctypes.c_void_p]
+        xlib.XSetIOErrorHandler.restype = ctypes.c_void_p
+        xlib.XSetIOErrorHandler.argtypes = [ctypes.c_void_p]
+        _XLIB = xlib
+    return _XLIB
+
+
+_XLIB: Any = None
+_IO_ERROR_HANDLER = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p)
+_io_handler: Any = None  # the installed handler (ctypes frees a callback nobody holds)
+
+
 def display_problem() -> str | None:
     """Why no window can open here, or None: DISPLAY unset, or an X display that does not answer (XOpenDisplay)."""
-    if not sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+    if not _x11():
         return None
     display = os.environ.get("DISPLAY")
     if not display:
         return "there is no display (DISPLAY is not set)"
-    library = ctypes.util.find_library("X11")
-    if library is None:
+    xlib = _xlib()
+    if xlib is None:
         return None  # VTK will say more; nothing to probe with
-    xlib = ctypes.CDLL(library)
-    xlib.XOpenDisplay.restype = ctypes.c_void_p
-    xlib.XOpenDisplay.argtypes = [ctypes.c_char_p]
     handle = xlib.XOpenDisplay(display.encode())
     if not handle:
         return f"the display {display!r} cannot be reached"
-    xlib.XCloseDisplay.argtypes = [ctypes.c_void_p]
     xlib.XCloseDisplay(handle)
     return None
+
+
+def _on_lost_display(callback: Callable[[], None] | None) -> None:
+    """Make ``callback`` Xlib's I/O error handler (the X server ended or closed the connection), for every display
+    connection of the process; None gives Xlib's default back. Xlib ends the process when the handler returns."""
+    global _io_handler
+    xlib = _xlib() if _x11() else None
+    if xlib is None:
+        return
+    _io_handler = None if callback is None else _IO_ERROR_HANDLER(lambda display: callback() or 0)
+    xlib.XSetIOErrorHandler(None if _io_handler is None else ctypes.cast(_io_handler, ctypes.c_void_p))
 
 
 @dataclass
@@ -124,8 +162,9 @@ class ToonWindow:
 
     ``state`` starts the camera and the switches; ``ramp_file`` and ``tam_file`` are the ``--ramp FILE`` and
     ``--tam FILE`` of the command line (so the preview command can name them); ``screenshot_dir`` is where F12
-    writes ``NAME.view-N.png``; ``watch`` reloads a panel whose file changed on disk (camera kept). Call
-    :meth:`run` to show it until it is closed.
+    writes ``NAME.view-N.png``; ``watch`` reloads a panel whose file changed on disk (camera kept);
+    ``on_display_lost`` returns a note for the error line when the display goes away (paint: where its strokes are).
+    Call :meth:`run` to show it until it is closed.
     """
 
     title = "toonprep view"
@@ -133,7 +172,7 @@ class ToonWindow:
     def __init__(self, panels: Sequence[Panel], options: RenderOptions, state: ViewState | None = None, *,
                  ramp_file: str | None = None, tam_file: str | None = None, watch: bool = False,
                  screenshot_dir: Path | None = None,
-                 show_hud: bool = True, echo=print):
+                 show_hud: bool = True, echo=print, on_display_lost: Callable[[], str] | None = None):
         require(1 <= len(panels) <= 2, "the window shows one or two models")
         self.panels = list(panels)
         self.options = dataclasses.replace(options)
@@ -146,6 +185,7 @@ class ToonWindow:
         self._screenshot_dir = screenshot_dir
         self._show_hud = show_hud
         self._echo = echo
+        self._on_display_lost = on_display_lost
         self._message = ""
         self.screenshots: list[str] = []  # what F12 wrote
         self._morph_target = 0
@@ -165,10 +205,15 @@ class ToonWindow:
         self._overlays: list = []
         self._gl = ThreadPoolExecutor(1, thread_name_prefix="toonprep-gl")
         self.renderer: Renderer = self.on_gl(Renderer)
-        for panel in self.panels:
-            self._upload(panel)
-        self._frame_sphere()
-        self._open(options.size)
+        try:
+            for panel in self.panels:
+                self._upload(panel)
+            self._frame_sphere()
+            self._open(options.size)
+        except BaseException:
+            _on_lost_display(None)
+            self._gl.shutdown()  # the scenes go with the renderer's context
+            raise
 
     # ------------------------------------------------------------------------------------------------ scenes
     def _pose(self) -> Pose | None:
@@ -333,6 +378,7 @@ class ToonWindow:
         import vtkmodules.vtkInteractionStyle  # noqa: F401  (registers the interactor styles)
         import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text)
         import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the OpenGL window)
+        from vtkmodules.vtkCommonCore import vtkLogger
         from vtkmodules.vtkCommonDataModel import vtkImageData
         from vtkmodules.vtkInteractionStyle import vtkInteractorStyleUser
         from vtkmodules.vtkRenderingCore import (
@@ -350,7 +396,20 @@ class ToonWindow:
         self._view = vtkRenderer()
         self._view.SetBackgroundTexture(self._texture)
         self._view.TexturedBackgroundOn()
-        self.window = vtkRenderWindow()
+        _on_lost_display(self._display_lost)
+        verbosity = vtkLogger.GetCurrentVerbosityCutoff()
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)  # no "bad X server connection" line: said below
+        try:
+            self.window = vtkRenderWindow()  # an offscreen EGL/OSMesa window when no X display answers
+        finally:
+            vtkLogger.SetStderrVerbosity(verbosity)
+        if _x11() and self.window.GetClassName() != "vtkXOpenGLRenderWindow":
+            problem = display_problem()
+            if problem is None:
+                raise ToonprepError(f"VTK made no X window (a {self.window.GetClassName()}): the window needs a VTK "
+                                    "built with X11")
+            raise ToonprepError(self._lost_message("before the window opened") if os.environ.get("DISPLAY") else
+                                f"the window cannot open: {problem}")
         self.window.SetSize(*size)
         self.window.SetWindowName(self.title)
         self.window.AddRenderer(self._view)
@@ -449,15 +508,17 @@ class ToonWindow:
             self.window.Render()
 
     def _present_direct(self, image: np.ndarray) -> bool:
-        """Show a drag frame of the window's size straight through X shared memory, with the overlays VTK drew on
-        the last still frame blended over it (:mod:`toonprep.xpresent`); False where that cannot be done."""
+        """Show a drag frame (the window's size, or smaller: enlarged to it) straight through X shared memory, with
+        the overlays VTK drew on the last still frame blended over it (:mod:`toonprep.xpresent`); False where that
+        cannot be done."""
         if self._presenter is None:
             from toonprep.xpresent import XPresenter
 
             self._presenter = XPresenter.open(_window_id(self.window)) or False
-        if not self._presenter or image.shape[1::-1] != tuple(self.window.GetSize()):
+        size = tuple(self.window.GetSize())
+        if not self._presenter or image.shape[1] > size[0] or image.shape[0] > size[1]:
             return False
-        if not self._presenter.show(image, self._overlays):
+        if not self._presenter.show(image, self._overlays, size):  # a half-size frame: each pixel 2 x 2
             self._presenter = False
             return False
         self.frames += 1
@@ -563,6 +624,8 @@ class ToonWindow:
         self._presenter = False
         self.interactor.TerminateApp()
         self.window.Finalize()
+        self.interactor.RemoveAllObservers()  # they hold this window (a cycle the collector cannot see through VTK)
+        _on_lost_display(None)
         for panel in self.panels:
             if panel.scene is not None:
                 self.on_gl(panel.scene.release)
@@ -571,6 +634,25 @@ class ToonWindow:
 
     def on_close(self) -> None:
         """Called once when the window closes (paint saves here)."""
+
+    def _lost_message(self, when: str) -> str:
+        """The error line of a display that went away ``when``, with the ``on_display_lost`` note."""
+        message = f"the display {os.environ.get('DISPLAY', '')!r} went away {when}"
+        note = self._on_display_lost() if self._on_display_lost is not None else ""
+        return f"{message}; {note}" if note else message
+
+    def _display_lost(self) -> None:
+        """Xlib's I/O error handler while the window is open: the X server ended or closed the connection. Xlib ends
+        the process when this returns, and an exception cannot cross its C frames to the CLI, so this writes the
+        CLI's one line and ends the process with exit status 2 itself. Nothing else runs (paint saves nothing: its
+        autosave holds the finished strokes)."""
+        try:
+            message = self._lost_message("while the window was open")
+            sys.stdout.flush()
+        except BaseException as err:  # still one line and exit 2
+            message = f"the display went away while the window was open ({err})"
+        print(f"toonprep: error: {message}", file=sys.stderr, flush=True)
+        os._exit(2)
 
     def screenshot(self) -> Path:
         """F12: the current picture (no overlays) as a PNG next to the first model; prints its preview command."""

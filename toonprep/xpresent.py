@@ -2,10 +2,12 @@
 
 :class:`XPresenter` puts an (H, W, 4) uint8 RGBA image, top row first, into an existing X window (VTK's) with
 ``XShmPutImage`` from a shared-memory XImage: no OpenGL context, texture upload or swap in between, so a drag frame
-costs the conversion to the window's 32-bit BGRX pixels and the X server's copy. It works only on a local X server
-(``DISPLAY`` ``:N`` or ``unix:N``) with MIT-SHM and a 24/32-bit TrueColor visual with red in bits 16-23 (any X.Org
-or Xvfb screen); :func:`XPresenter.open` returns None elsewhere, and :meth:`XPresenter.show` False when the server
-refuses the segment, and the caller draws through VTK instead.
+costs the conversion to the window's 32-bit BGRX pixels and the X server's copy. A smaller image (the half-size drag
+frames of a slow machine) is enlarged to the window's size by repeating pixels (nearest neighbour: blocks of 2 x 2).
+
+It works only on a local X server (``DISPLAY`` ``:N`` or ``unix:N``) with MIT-SHM and a 24/32-bit TrueColor visual
+with red in bits 16-23 (any X.Org or Xvfb screen); :func:`XPresenter.open` returns None elsewhere, and
+:meth:`XPresenter.show` False when the server refuses the segment, and the caller draws through VTK instead.
 """
 
 from __future__ import annotations
@@ -172,14 +174,21 @@ class XPresenter:
         self.pixels = np.frombuffer(buffer, dtype=np.uint32).reshape(height, width)
         return True
 
-    def show(self, image: np.ndarray, overlays: Sequence[Overlay] = ()) -> bool:
-        """Fill the window with ``image`` ((H, W, 4) uint8 RGBA, top row first, the window's size) and the
-        ``overlays`` blended over it; False when no shared image could be made (the caller draws another way)."""
-        height, width = image.shape[:2]
+    def show(self, image: np.ndarray, overlays: Sequence[Overlay] = (), size: tuple[int, int] | None = None) -> bool:
+        """Fill the window with ``image`` ((h, w, 4) uint8 RGBA, top row first) and the ``overlays`` blended over it;
+        False when no shared image could be made (the caller draws another way). ``size`` (W, H), the window's, is
+        the image's own by default; an image smaller than that is enlarged to it, each pixel repeated (nearest)."""
+        rows, columns = image.shape[:2]
+        width, height = size or (columns, rows)
         if self._size != (width, height) and not self._allocate(width, height):
             return False
-        rgba = np.ascontiguousarray(image).view(np.uint32).reshape(height, width)  # 0xAABBGGRR little-endian
-        np.right_shift(rgba.byteswap(), 8, out=self.pixels)  # 0xRRGGBBAA -> 0x00RRGGBB
+        rgba = np.ascontiguousarray(image).view(np.uint32).reshape(rows, columns)  # 0xAABBGGRR little-endian
+        if (columns, rows) == (width, height):
+            np.right_shift(rgba.byteswap(), 8, out=self.pixels)  # 0xRRGGBBAA -> 0x00RRGGBB
+        else:  # convert the small picture, then repeat its pixels: row i of the window shows row i * rows // height
+            xrgb = np.right_shift(rgba.byteswap(), 8)
+            np.take(xrgb[np.arange(height) * rows // height], np.arange(width) * columns // width, axis=1,
+                    out=self.pixels)
         bgrx = self.pixels.view(np.uint8).reshape(height, width, 4)
         for overlay in overlays:
             overlay.blend(bgrx)

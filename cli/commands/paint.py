@@ -212,11 +212,16 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
             except ToonprepError as err:
                 close_error.append(err)
 
+    def display_lost() -> str:  # the note of the error line when the display goes away (the window ends unsaved)
+        if recovery.exists():
+            return f"not saved; {recovery} holds the finished strokes: --recover"
+        return "not saved" if session.dirty else "nothing painted: no file written"
+
     from toonprep.paint.window import PaintWindow
 
     window = PaintWindow(session, brush, options, state, direction_mode=direction_mode,
                          label=args.input.name, path=args.input, on_save=save, on_stroke=autosave,
-                         on_close=closed, echo=ui.info)
+                         on_close=closed, echo=ui.info, on_display_lost=display_lost)
 
     def stop(*_: Any) -> None:  # Ctrl+C: close without saving; the autosave keeps every finished stroke
         interrupted.append(True)
