@@ -165,6 +165,8 @@ def test_every_preset_on_every_corpus_file(tmp_path, capsys, preset):
     reports = validator.validate_many([*outputs, *outputs.values()])
     for source, out in outputs.items():
         issues = validator.new_issues(reports[source], reports[out])
+        if validator.unused_data(reports[out]) > validator.unused_data(reports[source]):  # a kept channel
+            issues.append("an accessor or bufferView nothing uses")  # (--overwrite) is a vertex attribute
         if issues:
             failures.append(f"{source.relative_to(MODELS)}: validator: {issues}")
     assert failures == [], "\n".join(failures)

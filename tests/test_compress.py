@@ -402,9 +402,9 @@ def test_zero_normals_are_kept_not_invented(models_dir, tmp_path):
 
 @pytest.mark.parametrize("method", ["meshopt", "draco"])
 def test_replaced_channel_kept_in_extras_comes_back_from_a_compressed_file(models_dir, tmp_path, method):
-    """A bake over BoxVertexColors' real COLOR_0 keeps the colours in extras; they stay bit for bit through
-    compression (extras-only data is not compressed), and a re-targeted bake run on the compressed file puts them
-    back exactly."""
+    """A bake over BoxVertexColors' real COLOR_0 keeps the colours (the attribute _TOONPREP_OUTLINE_ORIGINAL_COLOR_0);
+    they stay bit for bit through compression (stored exactly, whatever the method), and a re-targeted bake run on
+    the compressed file puts them back exactly (Draco may reorder the vertices: they travel with them)."""
     source = models_dir / "BoxVertexColors.glb"
     doc = load(source)
     apply_steps(doc, pipeline_from_dict({"step": [{"name": "bake-outline-normals", "preset": "liltoon",
@@ -419,7 +419,10 @@ def test_replaced_channel_kept_in_extras_comes_back_from_a_compressed_file(model
     original = load(source).primitives()[0]
     restored = load(out).primitives()[0]
     corners_b = _corners(restored)  # meshopt may have turned triangles: the same corners, from another start
-    corners_a = _turned_to(original.triangles, restored.triangles, original.label).reshape(-1)
+    if method == "draco":  # matched by position, and by COLOR_0 and TEXCOORD_0 being equal
+        corners_a, corners_b = _matched_corners(original, restored, Compression(method))
+    else:
+        corners_a = _turned_to(original.triangles, restored.triangles, original.label).reshape(-1)
     np.testing.assert_array_equal(original.attribute("COLOR_0")[corners_a], restored.attribute("COLOR_0")[corners_b])
     assert "_OUTLINE_NORMAL" in restored.attributes
 

@@ -303,3 +303,50 @@ def test_kept_morph_deltas_are_attributes_of_their_target(tmp_path):
     assert list(cube.attributes)[-1] == name and cube.attributes[name] == before.attributes["TANGENT"]
     assert json.dumps(cube.json["extras"]["toonprep"]["outline_normals.original.TANGENT.target.0"]) == json.dumps(
         {"attribute": name, "channel": "TANGENT", "position": 1, "target": 0})
+
+
+@needs_open3d
+def test_the_set_as_baked_is_an_attribute_once_paint_changed_the_live_set(tmp_path):
+    """bake-masks, a mask painted over it, bake-masks again: the record's accessor (the set as baked, which no
+    attribute holds any more) is the attribute _TOONPREP_MASKS_BAKED_COLOR_0, so nothing is unused; a second
+    re-bake gives the same values, and removing the masks leaves neither the record nor the attribute."""
+    from toonprep.paint import Brush, PaintSession, Stroke
+
+    source, baked, painted = reference("input.glb"), tmp_path / "baked.glb", tmp_path / "painted.glb"
+    run([*WIDTH_ONLY, "--overwrite"], source, baked)
+    session = PaintSession(load(baked))
+    session.apply(Stroke(Brush("mask", 0.5, 1.0, channel="color.a", value=0.3), ((0.0, 0.0, -1.0),)))
+    session.write()
+    session.doc.save(painted)
+    again, twice = tmp_path / "again.glb", tmp_path / "twice.glb"
+    run(THICKNESS, painted, again)
+    run(THICKNESS, again, twice)
+    for a, b in zip(load(again).primitives(), load(twice).primitives(), strict=True):  # (renumbered once: as before)
+        assert list(a.attributes) == list(b.attributes)
+        assert all(np.array_equal(a.attribute(name), b.attribute(name)) for name in a.attributes)
+    head = load(again).primitives()[0]
+    record = head.json["extras"]["toonprep"]["masks"]
+    assert head.attributes["_TOONPREP_MASKS_BAKED_COLOR_0"] == record["accessor"] != head.attributes["COLOR_0"]
+    reports = validator.validate_many([source, again])
+    assert validator.unused_data(reports[again]) == validator.unused_data(reports[source])
+    doc = load(again)
+    bake_masks.remove(doc)
+    assert not [name for p in doc.primitives() for name in p.attributes if name.startswith(KEPT)]
+    assert all("masks" not in p.json.get("extras", {}).get("toonprep", {}) for p in doc.primitives())
+
+
+@pytest.mark.parametrize("method", ["meshopt", "draco"])
+def test_compression_keeps_the_originals_exactly(method, tmp_path):
+    """--compress: the kept TANGENT of the Cube and its morph deltas are stored exactly (meshopt would filter a float
+    attribute, the exponential filter loses bits), so removing the bake from the compressed file gives the input's
+    values back."""
+    pytest.importorskip("meshopt" if method == "meshopt" else "DracoPy")
+    out = tmp_path / "packed.glb"
+    assert main([OUTLINE, str(reference("input.glb")), "--preset", "tangent", "--overwrite", "--compress", method,
+                 "-o", str(out), "-q"]) == 0
+    before = load(reference("input.glb")).primitives()[1]
+    doc = load(out)
+    bake_outline_normals.remove(doc)
+    cube = doc.primitives()[1]  # a primitive with morph targets keeps its vertex order
+    assert np.array_equal(cube.attribute("TANGENT"), before.attribute("TANGENT"))
+    assert np.array_equal(cube.target_attribute(0, "TANGENT"), before.target_attribute(0, "TANGENT"))

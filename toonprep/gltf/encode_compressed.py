@@ -17,7 +17,9 @@ meshopt (:data:`MESHOPT`), per accessor, by what it holds:
   within ``2^(1 - bits)`` times the largest component magnitude of its vector (3.1e-5 at the default 16 bits).
   Equal vectors stay bit-identical, so positions welded in the input (an outline hull) stay welded.
 * float COLOR_n in [0, 1]: unsigned short normalized (within 1/131070).
-* integers (JOINTS, unorm8 colours, quantized input) and WEIGHTS_n: exact.
+* integers (JOINTS, unorm8 colours, quantized input) and WEIGHTS_n: exact; so is a channel a bake replaced and
+  keeps to put back (``_TOONPREP_OUTLINE_ORIGINAL_*``, ``_TOONPREP_MASKS_ORIGINAL_*``, ``_TOONPREP_MASKS_BAKED_*``,
+  with their morph deltas; :mod:`toonprep.steps.channel_safety`), whatever its type.
 * indices: the same triangles in the same order and winding; a triangle may start at another corner (the triangle
   codec's choice) except in primitives with an adjacency buffer, whose corners it follows (kept exactly, as are
   adjacency buffers themselves).
@@ -35,6 +37,7 @@ sparse attributes, and a primitive whose order-keeping encoding does not decode 
 from __future__ import annotations
 
 import copy
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -54,6 +57,8 @@ QUANTIZATION = "KHR_mesh_quantization"
 METHODS = ("meshopt", "draco")
 _FLOAT = 5126
 _UNIT_TOLERANCE = 1e-3  # a custom attribute is a unit vector when every row's length is within this of 1
+#: A channel a bake replaced, kept to come back bit for bit when the bake is removed: stored exactly.
+_KEPT_EXACT = re.compile(r"_TOONPREP_(?:(?:OUTLINE|MASKS)_ORIGINAL|MASKS_BAKED)_[A-Za-z0-9_]+")
 
 
 @dataclass(frozen=True)
@@ -251,8 +256,8 @@ def _mesh_roles(gltf: dict[str, Any]) -> dict[int, str]:
                 put(index, name)
             put(prim.get("indices"), "triangles" if prim.get("mode", 4) == 4 else "indices")
             for target in prim.get("targets", []):
-                for index in target.values():
-                    put(index, "target")
+                for name, index in target.items():
+                    put(index, name if _KEPT_EXACT.fullmatch(name) else "target")
             adjacency = _extras_entries(prim).get("adjacency")
             if adjacency is not None:
                 put(adjacency["accessor"], "indices")
@@ -371,7 +376,7 @@ def _meshopt_attribute(
     count = len(values)
     flat = values.reshape(count, -1)
     component = accessor["componentType"]
-    if component != _FLOAT or role.startswith("WEIGHTS_"):
+    if component != _FLOAT or role.startswith("WEIGHTS_") or _KEPT_EXACT.fullmatch(role):
         layout = acc.layout_of(accessor)
         stride = acc.element_stride(layout, True)
         rows = np.frombuffer(acc.pack_elements(values, layout, stride), np.uint8).reshape(count, stride)

@@ -24,7 +24,9 @@ bake is removed. This module holds what both need to apply it:
   UNUSED_OBJECT). These attributes sit after the others. Older versions wrote ``{"accessor": i, ...}`` instead;
   those records still read, and every write of either bake moves the whole document to the attribute form
   (:func:`migrate_originals`). While a bake changes a primitive its originals are in the accessor form
-  (:func:`unpack_originals` before, :func:`pack_originals` after), so the steps' logic sees no kept attribute;
+  (:func:`unpack_originals` before, :func:`pack_originals` after), so the steps' logic sees no kept attribute. The
+  set as baked that bake-masks' record names, where no attribute holds it any more (paint changed the set since),
+  is the attribute ``_TOONPREP_MASKS_BAKED_COLOR_N`` too (:data:`MASKS_BAKED`);
 * which bake came first (:func:`bake_order`): each bake writes ``"order"`` (0, 1: first, second) into its record.
 
 Readers (the previewer, the three.js module) apply the same sharing rule: where the outline normal is read from the
@@ -51,6 +53,10 @@ MASKS_RECORD = "masks"
 ORIGINAL_ATTRIBUTE = {OUTLINE_RECORD: f"{kept_attributes.PREFIX}OUTLINE_ORIGINAL_",
                       MASKS_RECORD: f"{kept_attributes.PREFIX}MASKS_ORIGINAL_"}
 _ORIGINAL_NAME = re.compile(f"{re.escape(kept_attributes.PREFIX)}(?:OUTLINE|MASKS)_ORIGINAL_[A-Za-z0-9_]+")
+#: Where bake-masks' record keeps the set as baked when no attribute holds it any more (paint changed the live set
+#: since): MASKS_BAKED + channel, the same accessor as the record's ``accessor``.
+MASKS_BAKED = f"{kept_attributes.PREFIX}MASKS_BAKED_"
+_KEPT_NAME = re.compile(f"{re.escape(kept_attributes.PREFIX)}(?:(?:OUTLINE|MASKS)_ORIGINAL|MASKS_BAKED)_[A-Za-z0-9_]+")
 _ORIGINAL_KEY = re.compile(r"(outline_normals|masks)\.original\.([A-Za-z0-9_]+)(?:\.target\.(0|[1-9][0-9]*))?")
 #: The key, in each bake's record, of its place in :func:`bake_order`.
 ORDER = "order"
@@ -332,16 +338,20 @@ def unpack_originals(prim: Primitive) -> None:
 def pack_originals(prim: Primitive) -> None:
     """After a bake changed ``prim``: each kept original becomes its vertex attribute (:func:`original_attribute`,
     after the other attributes, in the order of the records) and its record names the attribute; a kept attribute
-    no record names any more goes. Also what moves a record of an older version to the attribute form."""
+    no record names any more goes. Also what moves a record of an older version to the attribute form. bake-masks'
+    record keeps naming its accessor (the set as baked); where no attribute holds that accessor (paint changed the
+    set since), it is the attribute :data:`MASKS_BAKED` + channel too, so that no accessor is left unused."""
     resolved = kept_originals(prim)
     _remove_original_attributes(prim)
-    if not resolved:
-        return
-    owned, targets = prim.toonprep_extras(), prim.json.get("targets") or []
-    for key, entry in resolved.items():
-        name, target = original_attribute(key)
-        (prim.attributes if target is None else targets[target])[name] = entry["accessor"]
-        owned[key] = {"attribute": name, **{k: v for k, v in entry.items() if k != "accessor"}}
+    if resolved:
+        owned, targets = prim.toonprep_extras(), prim.json.get("targets") or []
+        for key, entry in resolved.items():
+            name, target = original_attribute(key)
+            (prim.attributes if target is None else targets[target])[name] = entry["accessor"]
+            owned[key] = {"attribute": name, **{k: v for k, v in entry.items() if k != "accessor"}}
+    record = masks_record(prim)
+    if record is not None and record["accessor"] not in prim.attributes.values():  # painted since: the set as baked
+        prim.attributes[MASKS_BAKED + record["channel"]] = record["accessor"]  # (the record names it too)
 
 
 def migrate_originals(doc: Document) -> None:
@@ -350,7 +360,7 @@ def migrate_originals(doc: Document) -> None:
     for prim in iter_primitives(doc, triangles_only=False):
         extras = prim.json.get("extras")
         owned = extras.get("toonprep") if isinstance(extras, dict) else None
-        if isinstance(owned, dict) and any(original_attribute(k) is not None for k in owned):
+        if isinstance(owned, dict) and any(original_attribute(k) is not None or k == MASKS_RECORD for k in owned):
             pack_originals(prim)
 
 
@@ -366,15 +376,15 @@ def dropped_original(prim: Primitive, key: str, entry: Any) -> bool:
 
 
 def drop_originals(doc: Document) -> int:
-    """Remove every kept original's attribute (for a file to ship; the records stay, and removing a bake then
-    cannot put back what it replaced); returns how many were removed."""
-    return kept_attributes.drop(doc, _ORIGINAL_NAME)
+    """Remove every kept original's attribute (and :data:`MASKS_BAKED`'s) for a file to ship; the records stay, and
+    removing a bake then cannot put back what it replaced; returns how many were removed."""
+    return kept_attributes.drop(doc, _KEPT_NAME)
 
 
 def _remove_original_attributes(prim: Primitive) -> None:
     targets = [t for t in prim.json.get("targets", []) if isinstance(t, dict)]
     for holder in (prim.attributes, *targets):
-        for name in [name for name in holder if _ORIGINAL_NAME.fullmatch(name)]:
+        for name in [name for name in holder if _KEPT_NAME.fullmatch(name)]:
             del holder[name]
 
 
