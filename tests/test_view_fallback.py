@@ -105,7 +105,7 @@ def blocks(picture: np.ndarray) -> float:
     """Fraction of the aligned 2 x 2 blocks whose four pixels are not all one colour."""
     p = picture.astype(int)
     corners = (p[0::2, 0::2], p[0::2, 1::2], p[1::2, 0::2], p[1::2, 1::2])
-    return float(np.mean([np.any(c != corners[0], axis=2) for c in corners[1:]], axis=0).astype(bool).mean())
+    return float(np.any([np.any(c != corners[0], axis=2) for c in corners[1:]], axis=0).mean())
 
 
 def enlarged(frame: np.ndarray) -> np.ndarray:
@@ -140,7 +140,8 @@ def test_drags_stay_full_size_while_the_budget_is_met(xserver, open_window, tmp_
 
 
 def private_xvfb(*extra: str) -> tuple[subprocess.Popen, dict]:
-    """An Xvfb of this test's own (``extra``: more of its options) and the environment that names it."""
+    """An Xvfb of this test's own (``extra``: more of its options) and the environment that names it. (The tests
+    that kill one also take the ``xserver`` fixture: it skips them where the tools are missing.)"""
     read, write = os.pipe()
     server = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "640x480x24", "-nolisten", "tcp",
                                *extra], pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
