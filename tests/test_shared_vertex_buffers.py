@@ -334,10 +334,10 @@ def test_equal_sets_of_one_primitive_stay_two_accessors(runs, tmp_path, method):
     assert sets[0] == sets[1] and len(set(sets[0])) == 4
     packed = tmp_path / f"packed.{method}.glb"
     doc.save(packed, compress=Compression(method))
-    reports = validator.validate_many([source, packed])
-    assert validator.new_issues(reports[source], reports[packed]) == []
     for prim in load(packed).primitives():
         assert all(not prim.attribute(f"TEXCOORD_{k}").any() for k in range(3))
+    reports = validator.validate_many([source, packed])
+    assert validator.new_issues(reports[source], reports[packed]) == []
 
 
 def test_the_inputs_own_equal_accessors_are_never_merged(runs):
