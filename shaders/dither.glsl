@@ -7,7 +7,7 @@
 // A flat shade v lights a fraction v of the pixels, so the picture keeps its brightness in linear light.
 
 uniform bool u_dither_blue_noise;
-uniform sampler2D u_blue_noise;         // R: thresholds (r + 0.5) / (W * H), nearest, repeat
+uniform sampler2D u_blue_noise;         // R: thresholds b / 255, b in 1..254 (toonprep.ramp.dither.threshold_bytes), nearest, repeat
 uniform vec3 u_paper_color;             // linear
 // u_ink_color is declared in hatching.glsl (both styles use it)
 
