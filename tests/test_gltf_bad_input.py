@@ -124,6 +124,47 @@ def case_index_out_of_range(tmp_path):
     return _glb(tmp_path, gltf, bytes(data)), "index 999 is out of range"
 
 
+# Spec-invalid layouts that would be read as garbage (audit F9): refused on load by every command, not carried on.
+def case_index_float(tmp_path):  # FLOAT indices: their bits read as vertex numbers
+    gltf, binary = _cube_parts()
+    indices = gltf["accessors"][gltf["meshes"][0]["primitives"][0]["indices"]]
+    indices["componentType"], indices["count"] = 5126, indices["count"] // 2
+    return _glb(tmp_path, gltf, binary), "has componentType 5126; glTF indices are unsigned integers"
+
+
+def case_index_signed(tmp_path):  # SHORT indices: glTF allows only the unsigned types
+    gltf, binary = _cube_parts()
+    gltf["accessors"][gltf["meshes"][0]["primitives"][0]["indices"]]["componentType"] = 5122
+    return _glb(tmp_path, gltf, binary), "has componentType 5122; glTF indices are unsigned integers"
+
+
+def case_stride_smaller_than_element(tmp_path):  # 12-byte positions 4 bytes apart: each overlaps the next
+    gltf, binary = _cube_parts()
+    gltf["bufferViews"][gltf["accessors"][0]["bufferView"]]["byteStride"] = 4
+    return _glb(tmp_path, gltf, binary), "accessor 0 has 12-byte elements (VEC3) but bufferView 0 has byteStride 4"
+
+
+def case_sparse_not_increasing(tmp_path):  # sparse indices 5, 3, 3: glTF requires them strictly increasing
+    gltf, binary = _cube_parts()
+    indices, values = np.array([5, 3, 3], "<u2").tobytes() + b"\0\0", np.ones((3, 3), "<f4").tobytes()
+    views = gltf["bufferViews"]
+    for data, offset in ((indices, len(binary)), (values, len(binary) + len(indices))):
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data)})
+    binary += indices + values
+    gltf["buffers"][0]["byteLength"] = len(binary)
+    gltf["accessors"][0]["sparse"] = {"count": 3, "indices": {"bufferView": len(views) - 2, "componentType": 5123},
+                                      "values": {"bufferView": len(views) - 1}}
+    return _glb(tmp_path, gltf, binary), "accessor 0 sparse indices do not strictly increase (index 1 is 3 after 5)"
+
+
+def case_view_past_declared_buffer_length(tmp_path):  # the bytes are there, but the buffer's byteLength says less
+    gltf, binary = _cube_parts()
+    gltf["buffers"][0]["byteLength"] = len(binary) - 8
+    return (_write_gltf(tmp_path, gltf, binary),
+            f"bufferView 2 reads past the end of buffer 0 (its byteLength is {len(binary) - 8}, though "
+            f"{len(binary)} bytes are there)")
+
+
 def case_uri_parent(tmp_path):
     gltf, binary = _cube_parts()
     (tmp_path / "secret.bin").write_bytes(binary)

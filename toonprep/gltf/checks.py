@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ToonprepError
+from .accessors import COMPONENT_DTYPES, TYPE_SHAPES, layout_of
 
 
 def _is_int(value: Any) -> bool:
@@ -31,6 +32,38 @@ SEMANTIC_TYPES = {
     "WEIGHTS_": ("VEC4",),
     "_TOONPREP_NORMAL_START_": ("VEC3",),  # toonprep's own: the normals a normal layer starts from
 }
+
+
+#: The componentTypes glTF allows for primitive indices: UNSIGNED_BYTE, _SHORT, _INT. Any other (FLOAT, the signed
+#: types) would be read as garbage vertex numbers, so it is refused.
+INDEX_TYPES = (5121, 5123, 5125)
+
+
+def _check_stride(i: int, accessor: dict[str, Any], views: list[dict[str, Any]]) -> None:
+    """An accessor's elements must fit in its view's ``byteStride`` (glTF: the stride is at least the element
+    size): a smaller stride makes consecutive elements overlap, and reading them gives garbage."""
+    stride = views[accessor["bufferView"]].get("byteStride") if "bufferView" in accessor else None
+    kind, shape = accessor.get("componentType"), accessor.get("type")
+    if stride is None or not (_is_int(kind) and kind in COMPONENT_DTYPES and isinstance(shape, str)
+                              and shape in TYPE_SHAPES):
+        return  # no stride, or an unknown type the view checks report
+    size = layout_of(accessor).element_bytes
+    if size > stride:
+        raise ToonprepError(f"accessor {i} has {size}-byte elements ({accessor['type']}) but bufferView "
+                            f"{accessor['bufferView']} has byteStride {stride}: the elements would overlap")
+
+
+def check_sparse_indices(i: int, positions: Any, count: int) -> None:
+    """Sparse ``positions`` (the indices of accessor ``i``, of ``count`` elements) must lie in the accessor and
+    strictly increase, as glTF requires: a repeated index leaves open which value is meant, and a file written on
+    would carry the error to every loader."""
+    if positions.size and (positions.min() < 0 or positions.max() >= count):
+        raise ToonprepError(f"accessor {i} sparse indices point outside the accessor")
+    steps = positions[1:] <= positions[:-1]
+    if steps.any():
+        at = int(steps.argmax())
+        raise ToonprepError(f"accessor {i} sparse indices do not strictly increase (index {at + 1} is "
+                            f"{int(positions[at + 1])} after {int(positions[at])}), as glTF requires")
 
 
 def _numbers(value: Any, count: int) -> bool:
@@ -84,6 +117,7 @@ def check_structure(gltf: dict[str, Any]) -> None:
             raise ToonprepError(f"accessor {i} has an invalid count")
         if "bufferView" in accessor and not _is_index(accessor["bufferView"], counts["bufferViews"]):
             raise ToonprepError(f"accessor {i} names bufferView {accessor['bufferView']!r}, which does not exist")
+        _check_stride(i, accessor, gltf.get("bufferViews", []))
         sparse = accessor.get("sparse")
         if sparse is not None and not (
             isinstance(sparse, dict)
@@ -151,6 +185,10 @@ def _check_primitive(prim: dict[str, Any], where: str, counts: dict[str, int], a
         raise ToonprepError(f"{where}: indices name accessor {prim['indices']!r}, which does not exist")
     if "indices" in prim and accessors[prim["indices"]].get("type") != "SCALAR":
         raise ToonprepError(f"{where}: the indices accessor must be SCALAR")
+    if "indices" in prim and accessors[prim["indices"]].get("componentType") not in INDEX_TYPES:
+        raise ToonprepError(f"{where}: the indices accessor {prim['indices']} has componentType "
+                            f"{accessors[prim['indices']].get('componentType')!r}; glTF indices are unsigned "
+                            "integers (5121 UNSIGNED_BYTE, 5123 UNSIGNED_SHORT or 5125 UNSIGNED_INT)")
     if "material" in prim and not _is_index(prim["material"], counts["materials"]):
         raise ToonprepError(f"{where}: material {prim['material']!r} does not exist")
     if not _is_index(prim.get("mode", 4), 7):

@@ -168,8 +168,11 @@ class Document:
             if not isinstance(length, int) or not isinstance(offset, int) or offset < 0 or length < 0:
                 raise ToonprepError(f"bufferView {i} has an invalid byteOffset or byteLength")
             compressed = "EXT_meshopt_compression" in view.get("extensions", {})
-            if not compressed and offset + length > len(self.buffers[b]):
-                raise ToonprepError(f"bufferView {i} reads past the end of buffer {b}")
+            declared = self.json["buffers"][b]["byteLength"]  # glTF: a view lies within its buffer's byteLength
+            if not compressed and offset + length > min(declared, len(self.buffers[b])):
+                raise ToonprepError(f"bufferView {i} reads past the end of buffer {b}" + (
+                    f" (its byteLength is {declared}, though {len(self.buffers[b])} bytes are there)"
+                    if offset + length <= len(self.buffers[b]) else ""))
         zero_limit = max(64 << 20, 64 * file_size)
         for i, accessor in enumerate(self.json.get("accessors", [])):
             self._check_accessor(i, accessor, views, zero_limit)
@@ -209,6 +212,8 @@ class Document:
                     size = acc.COMPONENT_DTYPES[ctype].itemsize
                 if ref.get("byteOffset", 0) + scount * size > views[v].get("byteLength", 0):
                     raise ToonprepError(f"accessor {i} sparse {part} read past the end of bufferView {v}")
+            if "EXT_meshopt_compression" not in views[sparse["indices"]["bufferView"]].get("extensions", {}):
+                self._sparse_positions(i, sparse, count)  # on load, so that no command carries bad ones on
 
     def _lift_owned_views(self) -> None:
         """Take the bytes of views a previous toonprep run wrote out of their buffer, and drop its buffer. The
@@ -288,16 +293,22 @@ class Document:
             return acc.normalize_to_float(values)
         return values
 
+    def _sparse_positions(self, index: int, sparse: dict[str, Any], count: int) -> np.ndarray:
+        """The sparse indices of accessor ``index`` (``count`` elements), checked (in range, strictly increasing)."""
+        from .checks import check_sparse_indices
+
+        ind = sparse["indices"]
+        dtype = acc.COMPONENT_DTYPES[ind["componentType"]]
+        layout = acc.Layout(dtype, (), dtype.itemsize, dtype.itemsize)
+        positions = acc.read_elements(
+            self.view_bytes(ind["bufferView"]), ind.get("byteOffset", 0), sparse["count"], dtype.itemsize, layout
+        ).astype(np.int64)
+        check_sparse_indices(index, positions, count)
+        return positions
+
     def _apply_sparse(self, index: int, values: np.ndarray, sparse: dict[str, Any], layout: acc.Layout) -> np.ndarray:
         count = sparse["count"]
-        ind = sparse["indices"]
-        idx_layout = acc.Layout(acc.COMPONENT_DTYPES[ind["componentType"]], (), 0, 0)
-        idx_layout = acc.Layout(idx_layout.dtype, (), idx_layout.dtype.itemsize, idx_layout.dtype.itemsize)
-        positions = acc.read_elements(
-            self.view_bytes(ind["bufferView"]), ind.get("byteOffset", 0), count, idx_layout.element_bytes, idx_layout
-        ).astype(np.int64)
-        if positions.size and (positions.min() < 0 or positions.max() >= values.shape[0]):
-            raise ToonprepError(f"accessor {index} sparse indices point outside the accessor")
+        positions = self._sparse_positions(index, sparse, values.shape[0])
         val = sparse["values"]
         replacement = acc.read_elements(
             self.view_bytes(val["bufferView"]), val.get("byteOffset", 0), count, layout.element_bytes, layout
