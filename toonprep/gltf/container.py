@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import os
 import struct
 import urllib.parse
@@ -59,10 +60,22 @@ def parse_glb(data: bytes | memoryview) -> tuple[dict[str, Any], bytes | memoryv
     return document, binary
 
 
+def _no_constant(name: str) -> float:
+    raise ToonprepError(f"glTF JSON holds {name}, which JSON does not allow")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if math.isinf(value):  # it would be written back as Infinity: not JSON
+        raise ToonprepError(f"glTF JSON number {text[:40]} is out of the range of a double")
+    return value
+
+
 def parse_json(text: bytes) -> dict[str, Any]:
-    """Parse glTF JSON text (UTF-8, a BOM tolerated) into a dict; bad syntax is a :class:`ToonprepError`."""
+    """Parse glTF JSON text (UTF-8, a BOM tolerated) into a dict; bad syntax is a :class:`ToonprepError`, and so are
+    NaN / Infinity (Python's json reads them, JSON has no such tokens) and numbers beyond a double's range."""
     try:
-        value = json.loads(text.decode("utf-8-sig"))
+        value = json.loads(text.decode("utf-8-sig"), parse_constant=_no_constant, parse_float=_finite_float)
     except UnicodeDecodeError as err:
         raise ToonprepError(f"glTF JSON is not valid UTF-8 (byte {err.start})") from None
     except json.JSONDecodeError as err:
@@ -80,9 +93,14 @@ def parse_json(text: bytes) -> dict[str, Any]:
 
 
 def dump_json(document: dict[str, Any], indent: int | None = None) -> bytes:
-    """Serialise the JSON dict: compact for GLB, indented for .gltf; floats keep their exact repr."""
+    """Serialise the JSON dict: compact for GLB, indented for .gltf; floats keep their exact repr. A NaN or infinite
+    number (which JSON cannot hold) is a :class:`ToonprepError`, never an unreadable file."""
     separators = (",", ":") if indent is None else (",", ": ")
-    return json.dumps(document, ensure_ascii=False, separators=separators, indent=indent).encode("utf-8")
+    try:
+        text = json.dumps(document, ensure_ascii=False, separators=separators, indent=indent, allow_nan=False)
+    except ValueError as err:
+        raise ToonprepError(f"the glTF JSON to write holds a NaN or infinite number ({err})") from None
+    return text.encode("utf-8")
 
 
 def build_glb(document: dict[str, Any], binary: bytes | list[bytes] | None) -> bytes:
