@@ -141,7 +141,8 @@ def test_altered_values_zero_normals_and_degenerate_triangles(models_dir, tmp_pa
     assert f"{prim.label}: 3 NORMAL rows are zero (3 position(s) where the baked file had no zero NORMAL: a later " \
            "tool made them)" in lines
     assert f"{prim.label}: 1 POSITION rows are NaN or infinite{made}" in lines
-    assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area){made}" in lines
+    assert f"{prim.label}: 1 degenerate triangles (repeated index or zero area) (1 of them where the baked file had " \
+           "none: a later tool made them)" in lines
     assert any("differ from the baked outline normal" in line for line in lines)
     assert report["compared"][0]["differing"] >= 1
     health = [f for f in report["findings"] if f["kind"] == "health"]
@@ -206,7 +207,8 @@ def test_edges_and_ramp_checked(models_dir, tmp_path):
     doc.json["meshes"] = [m for m in doc.json["meshes"] if not m.get("name", "").endswith("_toonprep_edges")]
     doc.json["nodes"] = [n for n in doc.json["nodes"] if "_toonprep_edges" not in n.get("name", "")]
     lines = [f["line"] for f in check_document(doc)["findings"]]
-    assert lines == ["file: the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone",
+    assert lines == ["file: the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone (155 crease, "
+                     "border or material edges in the meshes)",
                      "material 'Default-effect': the ramp texture (embed-ramp, extras.toonprep.ramp) is gone"]
 
 
@@ -260,7 +262,7 @@ def test_an_artists_slivers_are_reported_not_failed(models_dir, tmp_path):
         ("health", "degenerate_triangles", "unknown", False)] * 3
     against = json.loads(_check(baked, "--against", baked, "--json").stdout)
     assert against["ok"] and {f["origin"] for f in against["findings"]} == {"input"}
-    assert all(f["line"].endswith("(already in the baked file)") for f in against["findings"])
+    assert all(f["line"].endswith("(already in the baked file, at the same positions)") for f in against["findings"])
 
 
 def test_a_dropped_channel_fails_while_the_slivers_only_warn(models_dir, tmp_path):
@@ -364,7 +366,7 @@ def test_nan_positions_and_nan_outline_normals_fail_without_against(models_dir, 
     _raw_attribute(doc, prim, "_OUTLINE_NORMAL", outline)
     lines = [f["line"] for f in check_document(doc)["findings"]]
     assert lines == [f"{prim.label}: _OUTLINE_NORMAL: 1 of {len(outline)} rows do not decode to unit vectors "
-                     "(length off by up to 0.000, 1 of them NaN or infinite)"]
+                     "(1 NaN or infinite)"]  # not "length off by up to 0.000" (audit F10)
 
 
 def _unweld(doc):

@@ -118,7 +118,7 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
             for prim in prims:
                 _check_adjacency(doc, prim, findings)
         elif name == "extract-edges":
-            _check_edges(doc, findings)
+            _check_edges(doc, step, findings, notes)
         elif name == "embed-ramp":
             _check_ramp(doc, step, findings)
         elif name in NORMAL_STEPS:
@@ -131,19 +131,23 @@ def check_document(doc: Document, against: Document | None = None, tolerance: fl
     for prim in prims:
         _check_layer_starts(prim, strict, findings)
         _check_records(doc, prim, names, strict, findings)
-    health, zero_points = _scene_health(doc, against is not None)
+    health, located = _scene_health(doc, against is not None)
     totals = _totals(health)
     baked_totals = None
     if against is not None:
-        baked_health, baked_zero = _scene_health(against, True)
+        baked_health, baked_located = _scene_health(against, True)
         baked_totals = _totals(baked_health)
-        new_zero = _new_positions(zero_points, baked_zero, _match_radius(against))
+        radius = _match_radius(against)
+        new_at = {"zero_normals": _new_positions(located["zero_normals"], baked_located["zero_normals"], radius),
+                  # a triangle's (min, max, centroid) moves by up to 3 radii in 9-D when each corner moves by one
+                  "degenerate_triangles": _new_positions(located["degenerate_triangles"],
+                                                         baked_located["degenerate_triangles"], 3 * radius, False)}
     for finding in health:
         origin, message = "unknown", finding.message
-        if baked_totals is not None and finding.problem == "zero_normals":
-            new = new_zero.get(finding.where, 0)
+        if baked_totals is not None and finding.problem in new_at:
+            new = new_at[finding.problem].get(finding.where, 0)
             origin = "downstream" if new else "input"
-            message += (f" ({new} position(s) where the baked file had no zero NORMAL: a later tool made them)" if new
+            message += (f" ({new} {LOCATED[finding.problem]}: a later tool made them)" if new
                         else " (already in the baked file, at the same positions)")
         elif baked_totals is not None and totals[finding.problem] > baked_totals[finding.problem]:
             origin = "downstream"
@@ -248,9 +252,12 @@ def _check_outline(prim: Primitive, plan: Any, compensate: bool, later_edit: str
         else:
             bad = ~finite | (np.abs(lengths - 1.0) > UNIT_TOLERANCE)
             if bad.any():
-                worst = float(np.max(np.abs(np.where(finite, lengths, 1.0) - 1.0)))
+                off = bad & finite
+                why = [f"{int(off.sum())} with a length off by up to "
+                       f"{float(np.abs(lengths[off] - 1.0).max()):.3f}"] if off.any() else []
+                why += [f"{int((~finite).sum())} NaN or infinite"] if not finite.all() else []
                 findings.append(Finding("loss", prim.label, f"{name}: {int(bad.sum())} of {len(bad)} rows do not "
-                                        f"decode to unit vectors (length off by up to {worst:.3f}{nan})"))
+                                        f"decode to unit vectors ({', '.join(why)})"))
     if plan.space == "tangent":
         if "TANGENT" not in prim.attributes:
             findings.append(Finding("loss", prim.label, f"TANGENT is gone: the tangent-space outline normals in "
@@ -277,6 +284,14 @@ def _check_adjacency(doc: Document, prim: Primitive, findings: list[Finding]) ->
     ):
         findings.append(Finding("loss", prim.label, f"the adjacency buffer (accessor {record['accessor']}) no longer "
                                 f"matches the index buffer (re-indexed after build-adjacency): rerun it"))
+        return
+    slots = adjacency.reshape(-1, 6)[:, 1::2].astype(np.int64)  # the corners are the triangles: in range
+    outside = (slots < 0) | (slots >= prim.vertex_count)
+    if outside.any():
+        findings.append(Finding("loss", prim.label, f"the adjacency buffer (accessor {record['accessor']}): "
+                                f"{int(outside.sum())} neighbour slot(s) name a vertex the primitive does not have "
+                                f"(up to {int(slots.max())}; it has {prim.vertex_count}), which a GPU reads out of "
+                                "bounds: rerun build-adjacency"))
 
 
 # ------------------------------------------------------------------------------------------------ masks, layers
@@ -357,8 +372,10 @@ def _check_records(doc: Document, prim: Primitive, steps: list[str], strict: boo
 
 
 # ------------------------------------------------------------------------------------------------ edges, ramp
-def _check_edges(doc: Document, findings: list[Finding]) -> None:
-    """extract-edges' meshes (``<mesh>_toonprep_edges``, or marked ``extras.toonprep.edges``) of LINES are there."""
+def _check_edges(doc: Document, step: dict[str, Any], findings: list[Finding], notes: list[str]) -> None:
+    """extract-edges' meshes (``<mesh>_toonprep_edges``, or marked ``extras.toonprep.edges``) of LINES are there,
+    unless the meshes have no edges of the recorded kinds at all (extract-edges then adds none: a smooth closed
+    mesh has no crease or border), found as extract-edges finds them, with its recorded options."""
     for mesh in doc.json.get("meshes", []):
         extras = mesh.get("extras")
         marked = isinstance(extras, dict) and isinstance(extras.get("toonprep"), dict) and "edges" in extras["toonprep"]
@@ -366,7 +383,32 @@ def _check_edges(doc: Document, findings: list[Finding]) -> None:
             p.get("mode", 4) == 1 for p in mesh.get("primitives", [])
         ):
             return
-    findings.append(Finding("loss", "file", "the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone"))
+    kinds, expected = _expected_edges(doc, step)
+    if not expected:
+        notes.append(f"extract-edges: the meshes have no {kinds} edges, so it added no edges mesh")
+        return
+    findings.append(Finding("loss", "file", f"the feature-edge lines (extract-edges' *_toonprep_edges meshes) are "
+                            f"gone ({expected} {kinds} edges in the meshes)"))
+
+
+def _expected_edges(doc: Document, step: dict[str, Any]) -> tuple[str, int]:
+    """(the recorded edge kinds, as words, and how many edges of them extract-edges finds in the meshes nodes
+    draw)."""
+    from .steps.extract_edges import Options, edge_kinds, mesh_edges
+
+    known = {f.name for f in dataclasses.fields(Options)}
+    try:
+        options = Options(**{k: v for k, v in (step.get("options") or {}).items() if k in known})
+        kinds = edge_kinds(options.types)
+    except (TypeError, ToonprepError) as err:
+        raise ToonprepError(f"the recorded extract-edges options cannot be read: {err}") from None
+    drawn = {node["mesh"] for node in doc.json.get("nodes", []) if isinstance(node.get("mesh"), int)}
+    prims = [p for p in doc.primitives(triangles_only=True) if p.mesh_index in drawn and "POSITION" in p.attributes]
+    total = 0
+    for mesh in sorted({p.mesh_index for p in prims}):
+        total += sum(mesh_edges([p for p in prims if p.mesh_index == mesh], kinds, options)[1].values())
+    words = [kind.replace("_", "-") for kind in kinds]
+    return (", ".join(words[:-1]) + " or " if len(words) > 1 else "") + words[-1], total
 
 
 def _check_ramp(doc: Document, step: dict[str, Any], findings: list[Finding]) -> None:
@@ -384,20 +426,33 @@ def _check_ramp(doc: Document, step: dict[str, Any], findings: list[Finding]) ->
 
 
 # ------------------------------------------------------------------------------------------------ health
-def _scene_health(doc: Document, where: bool) -> tuple[list[Finding], dict[str, np.ndarray]]:
-    """The health findings of every drawn triangle primitive (origin not yet known), and (``where``) by primitive
-    label the world positions of its zero NORMAL rows (to tell with ``against`` whether they are new)."""
-    findings, zero_points = [], {}
+#: The health problems told apart by where they are (with ``against``): what a new one is, in the finding's line.
+LOCATED = {"zero_normals": "position(s) where the baked file had no zero NORMAL",
+           "degenerate_triangles": "of them where the baked file had none"}
+
+
+def _scene_health(doc: Document, where: bool) -> tuple[list[Finding], dict[str, dict[str, np.ndarray]]]:
+    """The health findings of every drawn triangle primitive (origin not yet known), and (``where``) for each of
+    :data:`LOCATED`, by primitive label, where in the world they are (to tell with ``against`` whether they are
+    new): the positions of the zero NORMAL rows; per degenerate triangle its corners' (min, max, centroid), 9 numbers
+    that do not depend on the order of the corners."""
+    findings: list[Finding] = []
+    located: dict[str, dict[str, np.ndarray]] = {problem: {} for problem in LOCATED}
     for prim, points in (_scene_points(doc) if where else [(p, None) for p in _drawn(doc)]):
-        found, zero = _health(prim)
+        found, zero, degenerate = _health(prim)
         findings += found
         if zero.any() and points is not None:
-            zero_points[prim.label] = points[zero]
-    return findings, zero_points
+            located["zero_normals"][prim.label] = points[zero]
+        if degenerate.any() and points is not None:
+            corners = points[prim.triangles[degenerate]]
+            located["degenerate_triangles"][prim.label] = np.concatenate(
+                [corners.min(axis=1), corners.max(axis=1), corners.mean(axis=1)], axis=1)
+    return findings, located
 
 
-def _health(prim: Primitive) -> tuple[list[Finding], np.ndarray]:
-    """The health findings of one primitive (origin not yet known), and which rows have a zero NORMAL."""
+def _health(prim: Primitive) -> tuple[list[Finding], np.ndarray, np.ndarray]:
+    """The health findings of one primitive (origin not yet known), which rows have a zero NORMAL and which
+    triangles are degenerate."""
     findings = []
     zero = np.zeros(prim.vertex_count, bool)
     normals = prim.normals
@@ -422,24 +477,27 @@ def _health(prim: Primitive) -> tuple[list[Finding], np.ndarray]:
         triangles[:, 0] == triangles[:, 2])
     area = np.linalg.norm(np.cross(points[triangles[:, 1]] - points[triangles[:, 0]],
                                    points[triangles[:, 2]] - points[triangles[:, 0]]), axis=1)
-    degenerate = int((repeated | (area == 0)).sum())
-    if degenerate:
-        findings.append(Finding("health", prim.label, f"{degenerate} degenerate triangles (repeated index or zero "
-                                "area)", "degenerate_triangles", degenerate))
-    return findings, zero
+    degenerate = repeated | (area == 0)
+    if degenerate.any():
+        findings.append(Finding("health", prim.label, f"{int(degenerate.sum())} degenerate triangles (repeated index "
+                                "or zero area)", "degenerate_triangles", int(degenerate.sum())))
+    return findings, zero, degenerate
 
 
-def _new_positions(points: dict[str, np.ndarray], baked: dict[str, np.ndarray], radius: float) -> dict[str, int]:
-    """By primitive label: how many distinct positions of ``points`` have no ``baked`` point within ``radius`` (a
-    tool that unwelds or splits a vertex copies its row, not its position, so it is not counted again)."""
+def _new_positions(points: dict[str, np.ndarray], baked: dict[str, np.ndarray], radius: float,
+                   distinct: bool = True) -> dict[str, int]:
+    """By primitive label: how many rows of ``points`` have no ``baked`` row within ``radius``; ``distinct``: how
+    many distinct positions (a tool that unwelds or splits a vertex copies its row, not its position, so it is not
+    counted again)."""
     from scipy.spatial import cKDTree
 
-    base = np.concatenate(list(baked.values())) if baked else np.zeros((0, 3))
+    width = next(iter(points.values())).shape[1] if points else 3
+    base = np.concatenate(list(baked.values())) if baked else np.zeros((0, width))
     tree = cKDTree(base) if len(base) else None
     new = {}
     for label, p in points.items():
         alone = p if tree is None else p[np.isinf(tree.query(p, distance_upper_bound=radius)[0])]
-        new[label] = len(np.unique(np.round(alone / radius), axis=0)) if len(alone) else 0
+        new[label] = len(np.unique(np.round(alone / radius), axis=0)) if len(alone) and distinct else len(alone)
     return new
 
 

@@ -529,7 +529,8 @@ class Box(_Proxy):
 
 def _fit_points(points: np.ndarray, minimum: int, shape: str) -> np.ndarray:
     points = as_vectors("points", points)
-    require(len(points) >= minimum, f"fitting a {shape} needs at least {minimum} points, got {len(points)}")
+    article = "an" if shape[0] in "aeiou" else "a"
+    require(len(points) >= minimum, f"fitting {article} {shape} needs at least {minimum} points, got {len(points)}")
     return points
 
 
