@@ -9,10 +9,12 @@ For each step recorded in ``asset.extras.toonprep`` (or, when a tool dropped tha
 * ``bake-masks``: its record (``extras.toonprep.masks``) names an accessor, its COLOR set is there, the masked
   components are finite and, where the record's accessor still lines up with the vertices and no ``paint`` ran
   since, hold what was baked.
-* ``build-adjacency``: every primitive's ``extras.toonprep.adjacency`` accessor exists, holds 6 indices per triangle
-  and its corner slots are the index buffer's triangles (a re-indexing tool breaks that).
+* ``build-adjacency``: every primitive's ``extras.toonprep.adjacency`` accessor exists, holds 6 indices per triangle,
+  its corner slots are the index buffer's triangles (a re-indexing tool breaks that) and its neighbour slots name
+  vertices of the primitive (a GPU out-of-bounds read otherwise).
 * ``edit-normals``, ``transfer-normals``, ``paint``: NORMAL is still there.
-* ``extract-edges``: its LINES meshes (``<mesh>_toonprep_edges``) are still there.
+* ``extract-edges``: its LINES meshes (``<mesh>_toonprep_edges``) are still there, unless the meshes have no edges of
+  the recorded kinds (extract-edges then adds none).
 * ``embed-ramp``: the material still names its ramp texture (``extras.toonprep.ramp.texture``), and it has an image.
 
 Normal layers, every primitive: a layer whose start attribute (``_TOONPREP_NORMAL_START_k``) a tool dropped is a
@@ -25,10 +27,11 @@ accessors) is a ``record`` finding, likewise only failing with ``strict``.
 Health, every triangle primitive: zero or NaN NORMAL rows, NaN or infinite positions, degenerate triangles (a
 repeated index or zero area). NaN and infinity (:data:`NEVER_INTENDED`) always fail. The others are often the
 artist's from the start (slivers), so they fail only where a later tool made them: with ``against``, a zero NORMAL at
-a world position where the file toonprep wrote had none (so an unweld, which copies rows, is not blamed), or more
-degenerate triangles over the whole scene (tools merge and split primitives) than it had, is ``origin``
-``downstream`` and fails; one it had already is ``input`` and does not; without ``against`` the origin is
-``unknown`` and it does not. ``strict`` makes every finding fail.
+a world position where the file toonprep wrote had none (so an unweld, which copies rows, is not blamed), or a
+degenerate triangle whose corners (world space) no degenerate triangle of that file has (so tools that merge and
+split primitives are not blamed, and a primitive no tool touched keeps its own), is ``origin`` ``downstream`` and
+fails; one it had already is ``input`` and does not; without ``against`` the origin is ``unknown`` and it does not.
+``strict`` makes every finding fail.
 
 ``against`` (the file toonprep wrote) compares the outline-normal channel by position, so it works after welding,
 re-indexing, merging and quantization by another tool: every baked vertex (world space) is matched to the checked
