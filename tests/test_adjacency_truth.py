@@ -219,3 +219,131 @@ def test_slivers_inserted_into_a_sphere_change_no_neighbour():
 def test_slivers_inserted_into_real_meshes_change_no_neighbour(models_dir, name):
     prim = load(models_dir / name).primitives()[0]
     assert_slivers_change_no_neighbour(prim.positions, prim.triangles, seed=len(name))
+
+
+# ---------------------------------------------------------------------------------------- the tolerance weld
+# A mesh split into one vertex per corner and jittered by much less than the tolerance D, D well below the gap
+# between distinct positions: under D every copy of a position is that position again, and a sliver (two corners on
+# one position) collapses. So the definition above, applied to the *unjittered* split mesh, is the truth for the
+# jittered one, slot by slot (issue F3: near-duplicate sliver corners split poles and tore the hull).
+
+
+def split_and_jitter(positions: np.ndarray, triangles: np.ndarray, amplitude: float, seed: int):
+    """``(clean, jittered, triangles)``: one float32 vertex per corner, jittered by up to ``amplitude`` per
+    coordinate, except the corners of collinear triangles with distinct corners (kept exact, so they stay
+    zero-area)."""
+    clean = positions.astype(np.float32)[triangles.reshape(-1)]
+    p = clean.astype(np.float64).reshape(-1, 3, 3)
+    flat = ~np.any(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]) != 0.0, axis=1)
+    flat &= ~(p == p[:, [1, 2, 0]]).all(axis=2).any(axis=1)  # slivers (two equal corners) are jittered
+    keep = np.repeat(flat, 3)
+    rng = np.random.default_rng(seed)
+    jittered = clean + rng.uniform(-amplitude, amplitude, clean.shape).astype(np.float32) * ~keep[:, None]
+    return clean, jittered.astype(np.float32), np.arange(len(clean), dtype=np.uint32).reshape(-1, 3)
+
+
+def position_gap(positions: np.ndarray) -> float:
+    """The smallest distance between two distinct positions."""
+    from scipy.spatial import cKDTree
+
+    unique = np.unique(positions.astype(np.float64), axis=0)
+    return float(cKDTree(unique).query(unique, k=2)[0][:, 1].min()) if len(unique) > 1 else np.inf
+
+
+def sphere_with_pole_slivers(rings: int = 10, segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """A UV sphere as exporters write it: quads split in two, the pole rows keep their zero-area halves."""
+    from toonprep.geometry.shapes import uv_sphere
+
+    positions = uv_sphere(1.0, rings, segments)[0]
+    r, s = np.meshgrid(np.arange(rings), np.arange(segments), indexing="ij")
+    a = (r * (segments + 1) + s).reshape(-1)
+    b, c, d = a + segments + 1, a + segments + 2, a + 1
+    return positions, np.concatenate([np.stack([a, b, c], -1), np.stack([a, c, d], -1)])
+
+
+def jittered_adjacency(jittered, triangles, border, tolerance, ignore_winding=False):
+    doc = new_document()
+    add_mesh(doc, "jittered", {"POSITION": jittered}, triangles)
+    options = build_adjacency.Options(border=border, weld_tolerance=tolerance, ignore_winding=ignore_winding)
+    totals = build_adjacency.apply(doc, options)["totals"]
+    return adjacency_of(doc, doc.primitives()[0]), totals
+
+
+@pytest.mark.parametrize("border", ["opposite", "repeat"])
+def test_jittered_split_sphere_has_the_adjacency_of_the_unjittered_one(border):
+    clean, jittered, triangles = split_and_jitter(*sphere_with_pole_slivers(), 1e-6, seed=3)
+    adjacency, totals = jittered_adjacency(jittered, triangles, border, 1e-5)
+    check_primitive(clean, triangles, adjacency, border)
+    slivers = sum(brute_force_slots(clean, triangles, border)[1])
+    assert slivers == 32  # 16 per pole
+    assert totals == {"triangles": 320, "border_edges": 0, "non_manifold_edges": 0, "inconsistent_windings": 0,
+                      "degenerate_triangles": slivers}
+
+
+def test_jittered_split_sphere_has_no_false_edges_and_an_untorn_hull():
+    from toonprep.steps import bake_outline_normals
+
+    clean, jittered, triangles = split_and_jitter(*sphere_with_pole_slivers(), 1e-6, seed=4)
+    doc = new_document()
+    add_mesh(doc, "jittered", {"POSITION": jittered}, triangles)
+    options = extract_edges.Options(types=("border", "crease"), weld_tolerance=1e-5)
+    _, counts = extract_edges.mesh_edges(doc.primitives(), ("border", "crease"), options)
+    assert counts == {"border": 0, "crease": 0}  # a closed smooth sphere (22.5 degrees between faces at most)
+    bake_outline_normals.apply(doc, bake_outline_normals.Options(weld_tolerance=1e-5))
+    outline = doc.primitives()[0].attribute("_OUTLINE_NORMAL").astype(np.float64)
+    keys = [row.tobytes() for row in clean]
+    copies = defaultdict(list)
+    for v, key in enumerate(keys):
+        copies[key].append(v)
+    for members in copies.values():  # every copy of one position: one direction (the hull does not tear)
+        assert (outline[members] == outline[members[0]]).all()
+    radial = clean / np.linalg.norm(clean, axis=1, keepdims=True)
+    off = np.degrees(np.arccos(np.clip((outline * radial).sum(1), -1, 1)))
+    assert off.max() < 2.0  # 1.06 degrees on the rings (the tessellation's angle weighting)
+    assert off[np.abs(clean[:, 1]) == 1.0].max() < 0.01  # the poles: before the fix their copies were 122 apart
+
+
+@pytest.mark.parametrize("path", corpus_params())
+def test_every_jittered_split_corpus_primitive_has_the_adjacency_of_the_unjittered_one(path):
+    checked = 0
+    for prim in load(path).primitives(triangles_only=True):
+        if "POSITION" not in prim.attributes or len(prim.triangles) == 0:
+            continue
+        tolerance = position_gap(prim.positions) / 4
+        clean, jittered, triangles = split_and_jitter(prim.positions, prim.triangles, tolerance / 8, seed=checked)
+        adjacency, _ = jittered_adjacency(jittered, triangles, "opposite", tolerance)
+        check_primitive(clean, triangles, adjacency, "opposite")
+        checked += 1
+    if checked == 0:
+        pytest.skip(f"{path.name} has no triangle primitive")
+
+
+def test_ignore_winding_pairs_the_flat_continuation_at_a_non_manifold_edge():
+    # Spine P0-P1 shared by A (y = 0 plane, x > 0), B (y = 0 plane, x < 0, wound like A: against it) and a fin C
+    # (x = 0 plane, wound consistently with A). The flattest continuation of A is B: with --ignore-winding A and B
+    # pair, and C is left alone. Without it only C runs the edge the other way, so A and C pair.
+    positions = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0.5], [-1, 0, 0.5], [0, 1, 0.5]], np.float32)
+    triangles = np.array([[0, 2, 1], [1, 0, 3], [0, 1, 4]], np.uint32)
+    for ignore_winding, partner in ((True, 3), (False, 4)):
+        adjacency, totals = jittered_adjacency(positions, triangles, "opposite", 0.0, ignore_winding)
+        assert adjacency[0, 5] == partner  # A's edge 2 (P1 -> P0)
+        assert totals["non_manifold_edges"] == 1
+    adjacency, _ = jittered_adjacency(positions, triangles, "opposite", 0.0, True)
+    assert adjacency[1, 1] == 2 and adjacency[2, 1] == 4  # B names A back; C's spine edge is a border (own vertex)
+
+
+def test_strip_rows_follow_the_gltf_corner_order():
+    # glTF 3.7.2.1: strip triangle i is (v_i, v_i+1, v_i+2) for even i and (v_i, v_i+2, v_i+1) for odd i.
+    from toonprep.gltf.primitives import TRIANGLE_STRIP
+
+    positions = np.array([[x, y, 0] for x in range(4) for y in range(2)], np.float32)  # a zigzag ribbon
+    strip = np.array([0, 1, 2, 3, 4, 5, 6, 7], np.uint16)
+    doc = new_document()
+    add_mesh(doc, "ribbon", {"POSITION": positions}, strip)  # the index sequence, as it is
+    doc.json["meshes"][0]["primitives"][0]["mode"] = TRIANGLE_STRIP
+    build_adjacency.apply(doc, build_adjacency.Options())
+    adjacency = adjacency_of(doc, doc.primitives()[0])
+    v = strip.tolist()
+    expected = [(v[i], v[i + 1], v[i + 2]) if i % 2 == 0 else (v[i], v[i + 2], v[i + 1]) for i in range(len(v) - 2)]
+    np.testing.assert_array_equal(adjacency[:, 0::2], expected)
+    check_primitive(positions, np.array(expected), adjacency, "opposite")

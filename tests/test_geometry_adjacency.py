@@ -57,7 +57,8 @@ def reference_adjacency(tri, ids, border, normals, ignore_winding):
             (i, j) for a, i in enumerate(members) for j in members[a + 1 :] if ignore_winding or ends(i) != ends(j)
         ]
         if len(members) >= 3 and normals is not None:
-            candidates.sort(key=lambda pair: -cosine(pair[0] // 3, pair[1] // 3))  # stable: ties keep (i, j) order
+            # flattest first: the cosine, reversed for a pair wound against each other; stable: ties keep (i, j)
+            candidates.sort(key=lambda p: -cosine(p[0] // 3, p[1] // 3) * (-1 if ends(p[0]) == ends(p[1]) else 1))
         for i, j in candidates:
             if i not in mate and j not in mate:
                 mate[i] = j

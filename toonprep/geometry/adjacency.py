@@ -87,9 +87,10 @@ def triangle_adjacency(
       (the neighbour is the triangle itself, reversed: v2 for edge 01); ``"repeat"`` (meshoptimizer) puts the edge's
       start vertex (v0 for edge 01).
     - Non-manifold edges (3+ triangles): each triangle gets at most one neighbour across the edge. Pairs are chosen
-      greedily by the largest cosine between their face normals (the flattest continuation), ties and a missing
-      ``face_normals`` going to the lowest triangle indices. The relation is symmetric: t names t' across an edge iff
-      t' names t across it.
+      greedily by the flattest continuation: the largest cosine between their face normals, or, for a pair that runs
+      the edge the same way (paired only with ``ignore_winding``), between one normal and the reverse of the other
+      (the test extract-edges uses for creases); ties and a missing ``face_normals`` go to the lowest triangle
+      indices. The relation is symmetric: t names t' across an edge iff t' names t across it.
     - Degenerate triangles (two corners on one position id, or a zero or non-finite ``face_normals`` row) are never
       anyone's neighbour and have border values on all three edges.
 
@@ -267,7 +268,8 @@ def _pair_half_edges(corner_ids, half_edges, starts, normals, ignore_winding):
 
 @njit(cache=True)
 def _pair_fan(corner_ids, fan, normals, ignore_winding, mate):
-    """Pair the half-edges of one non-manifold edge greedily by face-normal cosine (ties: lowest half-edge ids)."""
+    """Pair the half-edges of one non-manifold edge greedily by flatness (ties: lowest half-edge ids): the cosine
+    between the face normals, negated for a pair that runs the edge the same way (only with ``ignore_winding``)."""
     k = fan.shape[0]
     pair_count = k * (k - 1) // 2
     first = np.empty(pair_count, np.int64)
@@ -277,11 +279,13 @@ def _pair_fan(corner_ids, fan, normals, ignore_winding, mate):
     count = 0
     for i in range(k):
         for j in range(i + 1, k):
-            if not ignore_winding and _runs_forward(corner_ids, fan[i]) == _runs_forward(corner_ids, fan[j]):
+            same = _runs_forward(corner_ids, fan[i]) == _runs_forward(corner_ids, fan[j])
+            if same and not ignore_winding:
                 continue
             first[count] = fan[i]
             second[count] = fan[j]
-            score[count] = _cosine(normals, fan[i] // 3, fan[j] // 3) if have_normals else 0.0
+            cosine = _cosine(normals, fan[i] // 3, fan[j] // 3) if have_normals else 0.0
+            score[count] = -cosine if same else cosine  # wound against each other: one normal faces the other way
             count += 1
     for c in np.argsort(-score[:count], kind="mergesort"):
         h0 = first[c]
@@ -376,15 +380,17 @@ def _pair_fan_numpy(corner_ids, fan, normals, ignore_winding, mate):
     """:func:`_pair_fan`: the candidate pairs in the kernel's (i, j) order, scored alike, taken greedily."""
     i, j = np.triu_indices(fan.shape[0], 1)
     forward = _runs_forward_numpy(corner_ids, fan)
-    keep = (forward[i] != forward[j]) | ignore_winding
-    first, second = fan[i[keep]], fan[j[keep]]
+    same = forward[i] == forward[j]
+    keep = ~same | ignore_winding
+    first, second, same = fan[i[keep]], fan[j[keep]], same[keep]
     if normals.shape[0] > 0:
         n0, n1 = normals[first // 3], normals[second // 3]
         with np.errstate(over="ignore", invalid="ignore"):
             dot = n0[:, 0] * n1[:, 0] + n0[:, 1] * n1[:, 1] + n0[:, 2] * n1[:, 2]
             sq0 = n0[:, 0] ** 2 + n0[:, 1] ** 2 + n0[:, 2] ** 2
             sq1 = n1[:, 0] ** 2 + n1[:, 1] ** 2 + n1[:, 2] ** 2
-            score = dot / np.sqrt(sq0 * sq1)
+            cosine = dot / np.sqrt(sq0 * sq1)
+        score = np.where(same, -cosine, cosine)
     else:
         score = np.zeros(first.shape[0])
     for c in np.argsort(-score, kind="stable").tolist():

@@ -13,6 +13,7 @@ from toonprep.errors import ToonprepError, require
 from toonprep.geometry.lazy_jit import njit, prefer_numpy
 
 _BATCH = 128  # rows hashed and prefetched together in _hash_groups
+_NO_TRIANGLES = (np.zeros((0, 3), np.int64), np.zeros(1, np.int64), np.zeros(0, np.int64))  # unconstrained unions
 
 
 def weld_positions(
@@ -36,13 +37,21 @@ def weld_positions(
     triangle share one: splitting such a position would cut every edge through it (adjacency, feature edges and
     brushes would see a false border); kernels that need it treat the sliver itself as degenerate instead.
 
-    ``triangles`` ``(m, 3)`` integer applies only to ``tolerance > 0``, where it stops a weld from collapsing a small
-    triangle: two *distinct* positions that are corners of one triangle never end up in the same group. The
-    tolerance weld runs on the exact groups: candidate welds between them are taken one at a time, in order of
-    increasing distance, ties by ``(i, j)`` (group ids), and a weld is refused when the two groups together would
-    hold two corners of one triangle at distinct positions. So every group is connected by accepted welds, and two
-    positions within the tolerance that stay apart were kept apart by that rule. Without conflicts the result equals
-    the unconstrained weld. At ``tolerance == 0`` ``triangles`` is only checked.
+    ``triangles`` ``(m, 3)`` integer applies only to ``tolerance > 0``, where it decides which triangles collapse:
+
+    1. A triangle with two corners at distance ``<= D`` (bit-identical ones included) is *collapsed*: under the
+       tolerance it has no area, like a triangle with two equal corners under the exact weld. Each such pair of its
+       corners is welded unconditionally, so a collapsed triangle always ends up with two corners in one group and
+       every kernel that reads the grouping sees it as degenerate (no adjacency slot, no edge, no normal). This is
+       what keeps a jittered split pole or a near-duplicate sliver from splitting a position.
+    2. Every other triangle keeps three groups: the remaining candidate welds (all pairs within ``D``) are taken one
+       at a time in order of increasing distance, ties by the two positions in lexicographic order (so the result
+       does not depend on vertex or triangle order), and a weld is refused when the two groups together would hold
+       two corners of one such triangle. Two positions within the tolerance that stay apart were kept apart by this
+       rule; it only acts on chains (corners more than ``D`` apart joined through a point between them).
+
+    Without refusals the result equals the unconstrained weld. At ``tolerance == 0`` ``triangles`` is only checked.
+    :func:`kept_triangles` gives the triangles that did not collapse.
     """
     points = _as_points(positions)
     tolerance = float(tolerance)
@@ -64,15 +73,42 @@ def weld_positions(
     pairs = cKDTree(where).query_pairs(tolerance, output_type="ndarray").astype(np.int64, copy=False)
     edge_a, edge_b = pairs[:, 0], pairs[:, 1]
     if tri is None:
-        root = _union_edges(g, edge_a, edge_b, np.zeros((0, 3), np.int64), np.zeros(g + 1, np.int64),
-                            np.zeros(0, np.int64), False)
-    else:
-        d2 = np.square(where[edge_a].astype(np.float64) - where[edge_b]).sum(axis=1)
-        order = np.lexsort((edge_b, edge_a, d2))
-        corners = exact[tri]  # triangles over exact groups; a sliver repeats a group, which the rule allows
-        offsets, corner_triangle = _vertex_triangles(corners, g)
-        root = _union_edges(g, edge_a[order], edge_b[order], corners, offsets, corner_triangle, True)
-    return _first_occurrence_labels(root[exact])
+        root = _union_edges(g, edge_a, edge_b, *_NO_TRIANGLES, False)
+        return _first_occurrence_labels(root[exact])
+    corners = exact[tri]  # triangles over exact groups
+    close = _close_corner_pairs(where, corners, tolerance)
+    # 1. collapsed triangles: weld their close corner pairs, unconditionally (connected components: order-free)
+    forced_a = corners[close]  # corner k of a close pair (k, k+1)
+    forced_b = corners[:, [1, 2, 0]][close]
+    node = _union_edges(g, forced_a, forced_b, *_NO_TRIANGLES, False)  # exact group -> its collapsed cluster
+    # 2. the other welds, nearest first, refused where they would collapse a triangle that still has three clusters
+    clustered = node[corners]
+    live = (clustered[:, 0] != clustered[:, 1]) & (clustered[:, 1] != clustered[:, 2])
+    live &= clustered[:, 2] != clustered[:, 0]
+    rank = np.empty(g, dtype=np.int64)  # position order of the exact groups: the tie-break
+    rank[np.lexsort((where[:, 2], where[:, 1], where[:, 0]))] = np.arange(g)
+    low, high = np.minimum(rank[edge_a], rank[edge_b]), np.maximum(rank[edge_a], rank[edge_b])
+    d2 = np.square(where[edge_a].astype(np.float64) - where[edge_b]).sum(axis=1)
+    order = np.lexsort((high, low, d2))
+    offsets, corner_triangle = _vertex_triangles(clustered[live], g)
+    root = _union_edges(g, node[edge_a][order], node[edge_b][order], clustered[live], offsets, corner_triangle, True)
+    return _first_occurrence_labels(root[node[exact]])
+
+
+def kept_triangles(triangles: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """The rows of ``triangles`` ``(m, 3)`` whose three corners are in three different ``groups`` (from
+    :func:`weld_positions`): the triangles of the welded mesh that did not collapse, in their order."""
+    tri = np.asarray(triangles)
+    c = np.asarray(groups)[tri]
+    return tri[(c[:, 0] != c[:, 1]) & (c[:, 1] != c[:, 2]) & (c[:, 2] != c[:, 0])]
+
+
+def _close_corner_pairs(where: np.ndarray, corners: np.ndarray, tolerance: float) -> np.ndarray:
+    """``(m, 3)`` bool: column k says corners k and (k + 1) % 3 (exact groups at ``where``) are within the tolerance
+    (Euclidean distance in float64, ``d**2 <= tolerance**2``)."""
+    p = where[corners].astype(np.float64, copy=False)  # (m, 3 corners, 3 coordinates)
+    d2 = np.square(p - p[:, [1, 2, 0]]).sum(axis=2)
+    return d2 <= tolerance * tolerance
 
 
 def exact_row_groups(rows: np.ndarray) -> tuple[np.ndarray, int]:

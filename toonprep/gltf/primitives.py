@@ -166,8 +166,9 @@ class Primitive:
 def corners_to_triangles(indices: np.ndarray, mode: int, label: str = "primitive") -> np.ndarray:
     """Triangle list (m, 3) from the index sequence of a triangles/strip/fan primitive.
 
-    Strips alternate winding as glTF specifies (odd triangles swap their first two corners); fans share
-    corner 0. Incomplete trailing corners are ignored.
+    Corner orders are glTF's (3.7.2.1): strip triangle i is ``(v_i, v_{i+1}, v_{i+2})`` when i is even and
+    ``(v_i, v_{i+2}, v_{i+1})`` when odd; fan triangle i is ``(v_{i+1}, v_{i+2}, v_0)``. Incomplete trailing
+    corners are ignored.
     """
     if mode == TRIANGLES:
         usable = indices.size - indices.size % 3
@@ -177,10 +178,8 @@ def corners_to_triangles(indices: np.ndarray, mode: int, label: str = "primitive
     m = max(indices.size - 2, 0)
     i = np.arange(m)
     if mode == TRIANGLE_STRIP:
-        even = (i % 2) == 0
-        a = np.where(even, indices[i], indices[i + 1])
-        b = np.where(even, indices[i + 1], indices[i])
-        return np.stack([a, b, indices[i + 2]], axis=1)
+        odd = (i % 2).astype(bool)
+        return np.stack([indices[i], indices[i + 1 + odd], indices[i + 2 - odd]], axis=1)
     return np.stack([indices[i + 1], indices[i + 2], np.full(m, indices[0] if m else 0)], axis=1)
 
 

@@ -8,9 +8,10 @@ lighting NORMAL is left as it is. Computation (:mod:`toonprep.geometry.weld`, :m
   together (object space); ``scene`` welds every mesh drawn by the default scene in world space (skinned meshes in
   their bind pose; a mesh drawn by several nodes uses its first node; meshes no node draws are baked per mesh).
   Results go back to each mesh's object space through the inverse of the normal matrix.
-* Weld: bit-identical positions (``weld_tolerance = 0``), or within ``weld_tolerance`` model units (never joining two
-  corners of one triangle). The exact weld joins every copy of a position, also the corners of a triangle that
-  already has two identical corners (it has zero area and contributes nothing either way).
+* Weld: bit-identical positions (``weld_tolerance = 0``), or within ``weld_tolerance`` model units (a triangle with
+  two corners that close collapses and adds nothing; no other triangle loses a corner to the weld). The exact weld
+  joins every copy of a position, also the corners of a triangle that already has two identical corners (it has zero
+  area and contributes nothing either way).
 * A vertex left without a direction (only degenerate triangles; front and back of a welded double-sided sheet
   cancelling) keeps its own NORMAL, else the normal of a face it belongs to. A primitive without NORMAL gets one
   first (see :func:`missing_normals`), written to the file with a NORMAL delta for every morph target that moves
@@ -84,7 +85,7 @@ from toonprep.geometry.encodings import encode_unit_to_color, octahedral_encode,
 from toonprep.geometry.hull_width import mitre_outline
 from toonprep.geometry.normals import WEIGHTINGS, face_normals, outline_normals, vertex_normals
 from toonprep.geometry.tangents import basis_tangents, generate_tangents, to_tangent_space
-from toonprep.geometry.weld import weld_positions
+from toonprep.geometry.weld import kept_triangles, weld_positions
 from toonprep.gltf import Document, Primitive, mesh_instances
 from toonprep.steps.channel_safety import (
     bake_order,
@@ -700,6 +701,8 @@ def _bake_set(
         ])
     points = _joined([_to_world_points(p, m) for p, m in zip(base, matrices, strict=True)])
     groups, _ = weld_positions(points, options.weld_tolerance, all_triangles if options.weld_tolerance > 0 else None)
+    if options.weld_tolerance > 0:  # a triangle the weld collapsed (two corners within it) adds no normal
+        all_triangles = kept_triangles(all_triangles, groups)
     world = outline_normals(points, all_triangles, groups, options.weighting, fallback)
     offsets = np.cumsum([0] + [p.vertex_count for p in prims])
     factors: list[dict[int | None, np.ndarray]] = [{} for _ in prims]  # None: the base shape; t: morph target t
