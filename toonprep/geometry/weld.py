@@ -80,7 +80,8 @@ def weld_positions(
     # 1. collapsed triangles: weld their close corner pairs, unconditionally (connected components: order-free)
     forced_a = corners[close]  # corner k of a close pair (k, k+1)
     forced_b = corners[:, [1, 2, 0]][close]
-    node = _union_edges(g, forced_a, forced_b, *_NO_TRIANGLES, False)  # exact group -> its collapsed cluster
+    node = (_union_edges(g, forced_a, forced_b, *_NO_TRIANGLES, False) if forced_a.size  # exact group -> its
+            else np.arange(g, dtype=np.int64))  # collapsed cluster (itself where no triangle collapses)
     # 2. the other welds, nearest first, refused where they would collapse a triangle that still has three clusters
     clustered = node[corners]
     live = (clustered[:, 0] != clustered[:, 1]) & (clustered[:, 1] != clustered[:, 2])
