@@ -82,7 +82,15 @@ def test_occlusion_is_deterministic_and_open_without_occluders():
     b = ambient_occlusion(sphere.vertices, sphere.faces, sphere.vertex_normals, rays=64, seed=3)
     assert np.array_equal(a, b) and a.max() == 0.0  # a convex shape does not occlude itself
     inward = ambient_occlusion(sphere.vertices, sphere.faces, -sphere.vertex_normals, rays=64)
-    assert inward.min() == 1.0  # looking into a closed shape: everything hits
+    # looking into a closed shape everything hits, except rays so low that they leave the polyhedron through one of
+    # the vertex's own faces (steeper than the face leans from the normal): at most those pattern rays are open
+    lean = np.zeros(len(sphere.vertices))
+    cosine = np.einsum("ij,ij->i", sphere.vertex_normals[sphere.faces.reshape(-1)],
+                       np.repeat(sphere.face_normals, 3, axis=0))
+    np.maximum.at(lean, sphere.faces.reshape(-1), np.arccos(np.clip(cosine, -1.0, 1.0)))
+    height = np.sqrt(1.0 - (np.arange(64) + 0.5) / 64)  # the lifted disk pattern's z, lowest ones first
+    low = (height[None, :] < np.sin(lean)[:, None]).sum(axis=1)
+    assert np.all(inward >= 1.0 - low / 64) and np.mean(inward == 1.0) > 0.85
 
 
 def test_thickness_of_a_slab_and_a_sphere():
@@ -138,3 +146,161 @@ def test_split_mesh_curvature_needs_the_weld():
     assert k_max == pytest.approx(np.full(len(k_max), 0.5), rel=0.04)
     lone, _ = principal_curvatures(points, tri)
     assert not np.allclose(lone, 0.5, rtol=0.04)  # each triangle alone has no curvature to fit
+
+
+# --------------------------------------------------------------------------- rays that start on a neighbouring face
+def rectangles(rects, step=0.25):
+    """A solid from planar rectangles ``(origin, u, v)`` (outward normal ``u x v``), each its own grid of vertices
+    (split at every edge: hard normals, as a flat-shaded export), with its face normal as the vertex normal."""
+    points, tris, normals, k = [], [], [], 0
+    for origin, u, v in rects:
+        origin, u, v = (np.asarray(a, float) for a in (origin, u, v))
+        nu, nv = (max(1, int(round(np.linalg.norm(w) / step))) for w in (u, v))
+        i, j = np.meshgrid(np.arange(nu + 1), np.arange(nv + 1), indexing="ij")
+        points.append(origin + (i.reshape(-1, 1) / nu) * u + (j.reshape(-1, 1) / nv) * v)
+        a = (np.arange(nu)[:, None] * (nv + 1) + np.arange(nv)[None, :]).reshape(-1)
+        tris.append(np.concatenate([np.stack([a, a + nv + 1, a + nv + 2], 1), np.stack([a, a + nv + 2, a + 1], 1)]) + k)
+        normals.append(np.tile(np.cross(u, v) / np.linalg.norm(np.cross(u, v)), (len(points[-1]), 1)))
+        k += len(points[-1])
+    return np.concatenate(points), np.concatenate(tris), np.concatenate(normals)
+
+
+def unit_cube(step=1.0):
+    return rectangles([((0, 0, 0), (0, 1, 0), (1, 0, 0)), ((0, 0, 1), (1, 0, 0), (0, 1, 0)),
+                       ((0, 0, 0), (1, 0, 0), (0, 0, 1)), ((0, 1, 0), (0, 0, 1), (1, 0, 0)),
+                       ((0, 0, 0), (0, 0, 1), (0, 1, 0)), ((1, 0, 0), (0, 1, 0), (0, 0, 1))], step)
+
+
+#: An L-shaped prism: a floor slab x in [0, 2], z in [0, 0.5] and a wall x in [0, 0.5], z up to 2, y in [-1, 1]; its
+#: concave edge (floor top meets wall front) runs along x = z = 0.5.
+L_PRISM = [((0, -1, 0), (0, 2, 0), (2, 0, 0)), ((2, -1, 0), (0, 2, 0), (0, 0, .5)),
+           ((.5, -1, .5), (1.5, 0, 0), (0, 2, 0)), ((.5, -1, .5), (0, 2, 0), (0, 0, 1.5)),
+           ((0, -1, 2), (.5, 0, 0), (0, 2, 0)), ((0, -1, 0), (0, 0, 2), (0, 2, 0)),
+           ((0, 1, 0), (0, 0, .5), (2, 0, 0)), ((0, 1, .5), (0, 0, 1.5), (.5, 0, 0)),
+           ((0, -1, 0), (2, 0, 0), (0, 0, .5)), ((0, -1, .5), (.5, 0, 0), (0, 0, 1.5))]
+
+
+def pushed_along_the_ray(points, triangles, normals, lifted, reach, delta=1e-4):
+    """An independent reference for a closed, consistently wound solid: each ray of the kernel's pattern (same
+    frames and turns) starts ``delta`` of the diagonal along itself, not along the normal, so it never starts on a
+    face; it is blocked when its first hit is within ``reach`` or is a back face (it started inside the solid: it
+    went into the shape at the vertex). Returns (n, m) first-hit distances from the vertex, back-face flags."""
+    import open3d as o3d
+
+    from toonprep.geometry.tangents import basis_tangents
+
+    unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    tangent = basis_tangents(unit)[:, :3]
+    bitangent = np.cross(unit, tangent)
+    turn = np.random.default_rng(0).uniform(0.0, 2.0 * math.pi, len(points))
+    c, s = np.cos(turn)[:, None], np.sin(turn)[:, None]
+    x, y = c * lifted[:, 0] - s * lifted[:, 1], s * lifted[:, 0] + c * lifted[:, 1]
+    d = x[..., None] * tangent[:, None] + y[..., None] * bitangent[:, None] + lifted[None, :, 2, None] * unit[:, None]
+    step = delta * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(points.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
+    rays = np.concatenate([points[:, None] + d * step, d], axis=2).reshape(-1, 6).astype(np.float32)
+    hit = scene.cast_rays(o3d.core.Tensor(rays))
+    t = hit["t_hit"].numpy().reshape(d.shape[:2]) + step
+    back = np.einsum("ijk,ijk->ij", d, hit["primitive_normals"].numpy().reshape(d.shape)) > 0.0
+    return t, np.isfinite(t) & back
+
+
+def test_a_lone_box_corner_is_open_and_a_unit_deep():
+    """Every vertex of a unit cube is a corner whose inward start lies on the two side faces (it got 0 thickness);
+    the outward rays of a convex corner hit nothing."""
+    points, tri, normals = unit_cube()
+    assert len(points) == 24
+    assert ambient_occlusion(points, tri, normals, rays=256).max() == 0.0
+    depth = thickness(points, tri, normals, rays=16, cone_degrees=30)
+    # the rays that stay inside reach the opposite face at 1 / cos(tilt), tilt within the 30-degree cone
+    assert np.all((depth >= 1.0 - 1e-4) & (depth <= 1.0 / math.cos(math.radians(30)) + 1e-4)), depth
+
+
+def test_a_concave_edge_blocks_only_the_rays_into_the_wall():
+    """A floor copy on the L's inner edge starts on the wall (it got 1, every ray blocked at t = 0): the rays into
+    the room are open, those into the wall enter the solid: half the cosine-weighted hemisphere."""
+    points, tri, normals = rectangles(L_PRISM)
+    edge = (np.abs(points[:, 0] - 0.5) < 1e-9) & (np.abs(points[:, 2] - 0.5) < 1e-9) & (np.abs(points[:, 1]) < 0.99)
+    assert edge.sum() == 14  # 7 positions along the edge, a floor and a wall copy each
+    ao = ambient_occlusion(points, tri, normals, rays=4096)
+    assert ao[edge] == pytest.approx(np.full(14, 0.5), abs=0.005)
+
+
+@pytest.mark.parametrize("reach", [math.inf, 0.7])
+def test_occlusion_of_an_l_prism_matches_rays_pushed_along_themselves(reach):
+    """Every vertex of the L against the independent reference. Left out: the four copies where the inner edge
+    meets an end cap (a corner of three faces, where Embree lists only one of the faces the start lies on; the
+    kernel gives 0.5 there, the reference 0.25: see the module docstring)."""
+    points, tri, normals = rectangles(L_PRISM)
+    pattern = np.arange(64) + 0.5
+    radius, angle = np.sqrt(pattern / 64), pattern * math.pi * (3.0 - math.sqrt(5.0))
+    lifted = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), np.sqrt(1.0 - radius ** 2)])
+    t, back = pushed_along_the_ray(points, tri, normals, lifted, reach)
+    expected = (np.isfinite(t) & (t <= reach) | back).mean(axis=1)
+    ao = ambient_occlusion(points, tri, normals, rays=64, max_distance=reach)
+    corner = (np.abs(points[:, 0] - 0.5) < 1e-9) & (np.abs(points[:, 2] - 0.5) < 1e-9) & (np.abs(points[:, 1]) > 0.99)
+    assert corner.sum() == 4 + 4  # floor and wall copies (the cap copies agree)
+    keep = ~corner | (np.abs(normals[:, 1]) > 0.5)
+    assert np.abs(ao - expected)[keep].max() <= 1.0 / 64
+    assert (expected[keep] > 0.2).sum() >= 20  # not trivially open: the floor and the wall see each other
+
+
+def test_box_glb_corner_thickness_and_width_mask(models_dir):
+    """The corpus cube (1 x 1 x 1, 24 vertices, hard normals): open, 1 deep, so the width mask is about 1."""
+    from toonprep.gltf import load
+    from toonprep.steps.bake_masks import Options, compute_masks
+
+    prim = load(str(models_dir / "Box.glb")).primitives()[0]
+    points, tri, normals = prim.positions.astype(np.float64), prim.triangles, prim.normals.astype(np.float64)
+    depth = thickness(points, tri, normals, rays=64)
+    assert np.all((depth >= 1.0 - 1e-4) & (depth <= 1.0 / math.cos(math.radians(30)) + 1e-4)), depth
+    masks = compute_masks(points, tri, normals, Options(shadow_offset="ao", outline_width="thickness"))
+    assert np.all(masks["offset"] == 0.5)  # nothing occludes a convex corner
+    assert masks["width"].min() >= 0.2 + 0.8 * math.cos(math.radians(30))  # was 0.2 (thickness 0)
+
+
+def test_alien_concave_edge_vertex(models_dir):
+    """alien.glb mesh 2 at (0.1, 0.26, 0.1): a floor (+y) meets a wall (-z); its floor and wall copies see half their
+    hemisphere go into the other face's solid; a copy only on a zero-area triangle does not count. It was written
+    R = 0 (every ray of every copy blocked at t = 0)."""
+    from toonprep.gltf import load
+    from toonprep.steps.bake_masks import Options, _normals, compute_masks
+
+    prims = [p for p in load(str(models_dir / "alien.glb")).primitives() if p.mesh_index == 2]
+    points = np.concatenate([p.positions for p in prims]).astype(np.float64)
+    offsets = np.cumsum([0] + [len(p.positions) for p in prims])
+    tri = np.concatenate([p.triangles.astype(np.int64) + o for p, o in zip(prims, offsets, strict=False)])
+    normals = np.concatenate([_normals(p) for p in prims])
+    here = np.flatnonzero(np.all(np.abs(points - [0.1, 0.26, 0.1]) < 1e-6, axis=1))
+    diagonal = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    ao = ambient_occlusion(points, tri, normals, rays=1024, max_distance=0.25 * diagonal)
+    floor, wall = (here[np.abs(normals[here] @ axis - 1.0) < 1e-6][0] for axis in ([0, 1, 0], [0, 0, -1]))
+    assert ao[floor] == pytest.approx(0.5, abs=0.03) and ao[wall] == pytest.approx(0.5, abs=0.03)
+    faced = np.isin(here, tri[np.linalg.norm(np.cross(points[tri[:, 1]] - points[tri[:, 0]],
+                                                     points[tri[:, 2]] - points[tri[:, 0]]), axis=1) > 0])
+    assert len(here) == 4 and faced.sum() == 3
+    offset = compute_masks(points, tri, normals, Options(shadow_offset="ao"))["offset"][here]
+    ao64 = ambient_occlusion(points, tri, normals, rays=64, max_distance=0.25 * diagonal)[here]
+    assert np.all(offset == 0.5 - 0.5 * ao64[faced].mean()) and offset[0] > 0.2
+
+
+def test_a_copy_on_no_real_face_is_left_out_of_the_position_average():
+    """A cube without normals plus a zero-area sliver (three more vertices on one edge: two at its corners, one in
+    between) gets the same masks at every cube vertex as the cube alone; the sliver's copies take their position's
+    value, and the lone middle one is open (0.5)."""
+    from toonprep.geometry.normals import vertex_normals
+    from toonprep.steps.bake_masks import Options, compute_masks
+
+    points, tri, _ = unit_cube()
+    options = Options(shadow_offset="ao", outline_width="thickness")
+    alone = compute_masks(points, tri, vertex_normals(points, tri), options)
+    sliver = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    more = np.concatenate([points, sliver])
+    more_tri = np.concatenate([tri, [[24, 26, 25]]])
+    normals = vertex_normals(more, more_tri)  # the sliver's vertices get a fallback direction
+    both = compute_masks(more, more_tri, normals, options)
+    for name in ("offset", "width"):
+        assert np.array_equal(both[name][:24], alone[name]), name
+    corner = [int(np.flatnonzero(np.all(points == p, axis=1))[0]) for p in sliver[:2]]
+    assert np.array_equal(both["offset"][24:26], alone["offset"][corner]) and both["offset"][26] == 0.5

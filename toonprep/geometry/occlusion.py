@@ -6,12 +6,32 @@
     to the hemisphere (Malley's method: a uniform point ``(x, y)`` of the disk gives ``(x, y, sqrt(1 - x^2 - y^2))``,
     cosine-distributed), the same pattern for every vertex turned about its normal by an angle drawn from a
     ``seed``-ed generator, so the result is deterministic. Rays start ``1e-5 * bounding diagonal`` off the surface
-    along the normal, so a vertex does not hit its own faces. A vertex with a zero normal gets 0.
+    along the normal; a hit on one of the vertex's own faces (see below) blocks the ray only when the ray goes
+    through the face from its front to its back (``d . m < 0``, ``m`` the face's normal by its winding: the ray
+    enters the shape behind it). So at a hard concave edge (floor and wall), where the start of a floor copy lies on
+    the wall, the rays into the room are open and those into the wall blocked, as seen from the vertex itself; the
+    lone cube's corners are open. A vertex with a zero normal gets 0.
 
 ``thickness(positions, triangles, normals, rays=16, cone_degrees=30, seed=0) -> (n,) float64``
     The local thickness of the shape behind each vertex (the shape-diameter function of Shapira et al. 2008): the
     median distance to the first hit of ``rays`` rays cast inward, in a cone of half-angle ``cone_degrees`` about
-    ``-normal``. Rays that hit nothing are left out; a vertex none of whose rays hit gets ``inf``. Model units.
+    ``-normal``, starting ``1e-5 * bounding diagonal`` inside. The vertex's own faces are not the opposite side: a
+    ray goes on through one it enters (from its front), and a ray whose first other hit is one it leaves the shape
+    through (a ray tilted out of a convex corner: no opposite side) is left out, as are rays that hit nothing; a
+    vertex none of whose rays is left gets ``inf``. Model units. So a unit cube gives 1 (up to ``1 / cos(cone)``)
+    at its corners too, where the inward start lies on the side faces.
+
+The vertex's own faces: those with a corner at its position (exactly equal: its weld group,
+:func:`toonprep.geometry.weld.weld_positions`) and, for a T-junction, a face hit within the offset whose plane
+passes through the position (within 1e-7 of the diagonal: float32 rounding). The normals and the weld group decide,
+not the hit distance, so a real face 1e-5 of the diagonal away still counts. A start can meet an own face only
+where it lies on or behind the plane of one: where a face at the position leans more than ``acos(RISK) = 84``
+degrees from the vertex normal (for thickness ``acos(sin(cone) + RISK)``, 53 degrees at 30: then a ray of the cone
+can leave through it), or the start lies within ``RISK`` (``sin(cone) + RISK``) of the offset from any face: hard
+edges and corners, folds, T-junctions. Only those vertices' rays are cast again, listing every face along them
+(Embree's ``list_intersections``), and the rules applied to each hit; every other vertex keeps the first hit
+(``test_occlusions`` / ``cast_rays``), where the rules change nothing. Hits are reduced in a fixed order (ties by
+face index), so the result does not depend on the order Embree lists them in.
 
 Both need open3d (the ``open3d`` extra and Debian's ``libusb-1.0-0``); a missing one is a ``ToonprepError``.
 Rays are cast in chunks of about 4M, so memory stays around 100 MB whatever the mesh size.
@@ -26,13 +46,19 @@ from numba import prange
 
 from toonprep.errors import require
 from toonprep.geometry.lazy_jit import njit
+from toonprep.geometry.normals import face_normals
 from toonprep.geometry.proxies import as_vectors
 from toonprep.geometry.tangents import basis_tangents
 from toonprep.geometry.transfer import _open3d
-from toonprep.geometry.weld import _as_triangles
+from toonprep.geometry.weld import _as_triangles, weld_positions
 
 _CHUNK_RAYS = 1 << 22
 _OFFSET = 1e-5  # ray start above the surface, as a fraction of the bounding-box diagonal
+_LIST_RAYS = 1 << 18  # rays per list_intersections call (it holds every hit along them)
+#: Margin of the risk test, as a cosine (5.7 degrees) and a fraction of the offset: covers float32 rounding of the
+#: start and the corners (the offset is 1e-5 of the diagonal, float32 rounding about 6e-8 of a coordinate).
+_RISK = 0.1
+_ON = 0.01  # a plane within this fraction of the offset of a vertex passes through it (1e-7 of the diagonal)
 
 
 def ambient_occlusion(
@@ -89,7 +115,7 @@ def _disk_pattern(count: int) -> np.ndarray:
 
 def _cast(points, tri, unit, lifted, seed, *, occlusion, limit, outward=1.0):
     """Cast the frame-local directions ``lifted`` (m, 3) from every vertex; (n, m) bool blocked (``occlusion``) or
-    float hit distances (inf: no hit)."""
+    float hit distances (inf: no hit, nan: left out), with the self-hit rules of the module docstring."""
     o3d = _open3d()
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(points.astype(np.float32)), o3d.core.Tensor(tri.astype(np.uint32)))
@@ -115,6 +141,109 @@ def _cast(points, tri, unit, lifted, seed, *, occlusion, limit, outward=1.0):
             out[lo:hi] = scene.test_occlusions(tensor, tfar=limit).numpy().reshape(hi - lo, m)
         else:
             out[lo:hi] = scene.cast_rays(tensor)["t_hit"].numpy().reshape(hi - lo, m)
+    groups, _ = weld_positions(points, 0.0)
+    facing = face_normals(points, tri).astype(np.float64)  # (0, 0, 0) for a degenerate triangle
+    # the sine of the widest tilt of a ray off -normal (thickness): a face leaning less than that can be left by one
+    lean = 0.0 if occlusion else float(np.sqrt(np.max(lifted[:, 0] ** 2 + lifted[:, 1] ** 2)))
+    offset = _OFFSET * diagonal
+    near = scene.compute_distance(o3d.core.Tensor(start.astype(np.float32))).numpy() < (lean + _RISK) * offset
+    lit = np.einsum("ij,ij->i", unit, unit) > 0.0
+    risky = np.flatnonzero(lit & (near | _at_risk(unit, groups, tri, facing, lean + _RISK)))
+    step = max(1, _LIST_RAYS // m)
+    for lo in range(0, len(risky), step):
+        chosen = risky[lo:lo + step]
+        rays = np.empty((len(chosen) * m, 6), np.float32)
+        _fill_rays(start[chosen], frames[chosen], turn[chosen], pattern, rays)
+        hits = {k: v.numpy() for k, v in scene.list_intersections(o3d.core.Tensor.from_numpy(rays)).items()}
+        ray = hits["ray_ids"].astype(np.int64)
+        face = hits["primitive_ids"].astype(np.int64)
+        t = hits["t_hit"]
+        vertex = chosen[ray // m]
+        # a face through the vertex: one at its position, or (a T-junction) one hit within the offset whose plane
+        # passes through the vertex's position to float32 precision
+        through = np.abs(np.einsum("ij,ij->i", points[vertex] - points[tri[face, 0]], facing[face])) <= _ON * offset
+        own = (groups[tri[face]] == groups[vertex][:, None]).any(axis=1) | ((t <= offset) & through)
+        along = np.einsum("ij,ij->i", rays[ray, 3:].astype(np.float64), facing[face])  # d . m
+        on = own & (t <= offset) & (np.abs(facing[face]).sum(axis=1) > 0.0)  # faces the start lies on
+        inside = _start_inside(ray, face, along, on, points, tri, facing, len(rays), default=not occlusion)
+        later = own & ~on  # own faces further along (a grazing ray): the face's side decides
+        if occlusion:
+            out[chosen] = _blocked(ray, t, on | (later & (along >= 0.0)), limit, inside).reshape(-1, m)
+        else:
+            out[chosen] = _first_distance(ray, face, t, on | (later & (along <= 0.0)), later & (along > 0.0),
+                                          inside).reshape(-1, m)
+    return out
+
+
+def _start_inside(ray, face, along, on, points, tri, facing, count, default):
+    """(count,) bool: whether each ray goes into the shape where it starts (on the ``on`` faces: its own faces hit
+    within the offset). Behind every such face (``d . m < 0``): inside; in front of every one: outside. A ray between
+    two of them (behind ``a``, in front of ``b``) crosses a crease: inside where it is concave (``b`` lies in front of
+    ``a``'s plane: the shape is the union of the two sides), outside where it is convex (the intersection); with
+    several, inside only when every such pair is concave. A ray that starts on no face: ``default``."""
+    inside = np.full(count, bool(default))
+    behind, front = on & (along < 0.0), on & (along >= 0.0)
+    has_behind = np.bincount(ray[behind], minlength=count) > 0
+    has_front = np.bincount(ray[front], minlength=count) > 0
+    inside[has_behind & ~has_front] = True
+    inside[has_front & ~has_behind] = False
+    mixed = has_behind & has_front
+    a_ray, a_face = ray[behind & mixed[ray]], face[behind & mixed[ray]]
+    b_ray, b_face = ray[front & mixed[ray]], face[front & mixed[ray]]
+    order = np.argsort(b_ray, kind="stable")
+    b_ray, b_face = b_ray[order], b_face[order]
+    per_ray = np.bincount(b_ray, minlength=count)
+    first = np.concatenate([[0], np.cumsum(per_ray)[:-1]])
+    pairs = per_ray[a_ray]
+    pair_a = np.repeat(np.arange(len(a_ray)), pairs)
+    slot = np.arange(len(pair_a)) - np.repeat(np.cumsum(pairs) - pairs, pairs)
+    pair_b = b_face[first[a_ray[pair_a]] + slot]
+    centre = points[tri[pair_b]].mean(axis=1)
+    concave = np.einsum("ij,ij->i", centre - points[tri[a_face[pair_a], 0]], facing[a_face[pair_a]]) > 0.0
+    convex_ray = np.zeros(count, bool)
+    convex_ray[a_ray[pair_a[~concave]]] = True
+    inside[mixed] = ~convex_ray[mixed]
+    return inside
+
+
+def _at_risk(unit, groups, tri, facing, below):
+    """(n,) bool: vertices with a non-degenerate face at their position whose normal ``m`` has ``n . m < below``
+    (their start may lie on or behind its plane). Every (vertex, face) pair of a position, vectorised."""
+    live = np.flatnonzero(np.einsum("ij,ij->i", facing, facing) > 0.0)
+    corner_group = groups[tri[live]].reshape(-1)
+    order = np.argsort(corner_group, kind="stable")
+    count = np.bincount(corner_group, minlength=len(unit)) if len(corner_group) else np.zeros(len(unit), np.int64)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    per_vertex = count[groups]
+    vertex = np.repeat(np.arange(len(unit)), per_vertex)
+    slot = np.arange(len(vertex)) - np.repeat(np.cumsum(per_vertex) - per_vertex, per_vertex)
+    face = live[order[first[groups[vertex]] + slot] // 3]
+    risky = np.zeros(len(unit), bool)
+    risky[vertex[np.einsum("ij,ij->i", unit[vertex], facing[face]) < below]] = True
+    return risky
+
+
+def _blocked(ray, t, ignored, limit, inside):
+    """(rays,) bool: a ray is blocked where it goes ``inside`` at its start, or by any hit within ``limit`` that is
+    not ``ignored``."""
+    blocked = inside.copy()
+    blocked[ray[~ignored & (t <= limit)]] = True
+    return blocked
+
+
+def _first_distance(ray, face, t, ignored, leaves, inside):
+    """(rays,) float32: the distance of each ray's first hit that is not ``ignored``; nan where that hit is one the
+    ray ``leaves`` the shape through at its own vertex, or where the ray is not ``inside`` at its start (no opposite
+    side); inf where there is none. Ties by face index, so the result does not depend on the order Embree lists the
+    hits in."""
+    keep = ~ignored
+    ray, face, t, leaves = ray[keep], face[keep], t[keep], leaves[keep]
+    order = np.lexsort((face, t, ray))
+    ray, t, leaves = ray[order], t[order], leaves[order]
+    head = np.flatnonzero(np.r_[True, ray[1:] != ray[:-1]]) if len(ray) else np.zeros(0, np.int64)
+    out = np.full(len(inside), np.inf, np.float32)
+    out[ray[head]] = np.where(leaves[head], np.nan, t[head])
+    out[~inside] = np.nan
     return out
 
 

@@ -17,7 +17,9 @@ corners). This step computes a first version to paint over (``toonprep paint``):
   thickness, with ``t`` clamped to [0, 1] and ``(lo, hi) = width_range``.
 
 Everything is computed per glTF mesh (all its triangle primitives together, object space, base pose), on the mesh
-welded by position (:func:`toonprep.geometry.weld.weld_positions`), so every copy of a split vertex gets one value.
+welded by position (:func:`toonprep.geometry.weld.weld_positions`), so every copy of a split vertex gets one value
+(the mean over its copies that are a corner of a non-degenerate triangle: a copy only on a zero-area sliver has no
+normal of its own; a position with none is open, AO 0, and has no thickness).
 
 Where (``offset_channel`` / ``width_channel``, ``color[:N].c``, both in one COLOR set; the ``guilty-gear`` preset
 and the default: ``color:0.r`` and ``color:0.a``): only those components are written, the others keep what the set
@@ -59,7 +61,7 @@ import numpy as np
 
 from toonprep.errors import ToonprepError, require
 from toonprep.geometry.encodings import quantize_unorm
-from toonprep.geometry.normals import vertex_normals
+from toonprep.geometry.normals import face_normals, vertex_normals
 from toonprep.geometry.weld import weld_positions
 from toonprep.gltf import Document, Primitive
 from toonprep.gltf.accessors import TARGET_ARRAY_BUFFER
@@ -187,13 +189,14 @@ def compute_masks(positions: np.ndarray, triangles: np.ndarray, normals: np.ndar
     diagonal = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) if len(points) else 1.0
     reach = options.max_distance if options.max_distance is not None else 0.25 * (diagonal or 1.0)
     unit = np.asarray(normals, np.float64)
+    faced = _on_a_face(points, triangles)
     occlusion: np.ndarray | None = None
 
     def ao() -> np.ndarray:
         nonlocal occlusion
         if occlusion is None:
             occlusion = _per_group(ambient_occlusion(points, triangles, unit, options.rays, reach, options.seed),
-                                   groups)
+                                   groups, faced, 0.0)
         return occlusion
 
     out: dict[str, np.ndarray] = {}
@@ -210,19 +213,28 @@ def compute_masks(positions: np.ndarray, triangles: np.ndarray, normals: np.ndar
         out["width"] = hi - (hi - lo) * _normalised(bend)
     elif options.outline_width == "thickness":
         depth = _per_group(thickness(points, triangles, unit, options.rays, options.thickness_cone, options.seed),
-                           groups)
+                           groups, faced, math.inf)
         out["width"] = lo + (hi - lo) * np.where(np.isfinite(depth), _normalised(depth), 1.0)
     return out
 
 
-def _per_group(values: np.ndarray, groups: np.ndarray) -> np.ndarray:
-    """The mean over the copies of each position, for every copy (split vertices get one value)."""
+def _per_group(values: np.ndarray, groups: np.ndarray, faced: np.ndarray, empty: float) -> np.ndarray:
+    """The mean of the finite values over the ``faced`` copies of each position, for every copy (split vertices get
+    one value; a copy on no real face has no normal of its own to cast from and is left out); ``empty`` where a
+    position has none."""
     g = int(groups.max()) + 1 if len(groups) else 0
-    finite = np.isfinite(values)
+    finite = np.isfinite(values) & faced
     total = np.bincount(groups, np.where(finite, values, 0.0), g)
     count = np.bincount(groups, finite.astype(np.float64), g)
-    mean = np.divide(total, count, out=np.full(g, np.inf), where=count > 0)
+    mean = np.divide(total, count, out=np.full(g, float(empty)), where=count > 0)
     return mean[groups]
+
+
+def _on_a_face(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(n,) bool: vertices that are a corner of a non-degenerate triangle."""
+    tri = np.asarray(triangles, np.int64).reshape(-1, 3)
+    live = (face_normals(points, tri) != 0.0).any(axis=1)
+    return np.bincount(tri[live].reshape(-1), minlength=len(points)) > 0
 
 
 def _normalised(values: np.ndarray) -> np.ndarray:
