@@ -229,9 +229,8 @@ def test_a_concave_edge_blocks_only_the_rays_into_the_wall():
 
 @pytest.mark.parametrize("reach", [math.inf, 0.7])
 def test_occlusion_of_an_l_prism_matches_rays_pushed_along_themselves(reach):
-    """Every vertex of the L against the independent reference. Left out: the four copies where the inner edge
-    meets an end cap (a corner of three faces, where Embree lists only one of the faces the start lies on; the
-    kernel gives 0.5 there, the reference 0.25: see the module docstring)."""
+    """Every vertex of the L against the independent reference, also the ends of the inner edge, where it meets an
+    end cap: the floor and wall copies there see a quarter of their hemisphere go into the other part's solid."""
     points, tri, normals = rectangles(L_PRISM)
     pattern = np.arange(64) + 0.5
     radius, angle = np.sqrt(pattern / 64), pattern * math.pi * (3.0 - math.sqrt(5.0))
@@ -239,11 +238,24 @@ def test_occlusion_of_an_l_prism_matches_rays_pushed_along_themselves(reach):
     t, back = pushed_along_the_ray(points, tri, normals, lifted, reach)
     expected = (np.isfinite(t) & (t <= reach) | back).mean(axis=1)
     ao = ambient_occlusion(points, tri, normals, rays=64, max_distance=reach)
-    corner = (np.abs(points[:, 0] - 0.5) < 1e-9) & (np.abs(points[:, 2] - 0.5) < 1e-9) & (np.abs(points[:, 1]) > 0.99)
-    assert corner.sum() == 4 + 4  # floor and wall copies (the cap copies agree)
-    keep = ~corner | (np.abs(normals[:, 1]) > 0.5)
-    assert np.abs(ao - expected)[keep].max() <= 1.0 / 64
-    assert (expected[keep] > 0.2).sum() >= 20  # not trivially open: the floor and the wall see each other
+    assert np.abs(ao - expected).max() <= 1.0 / 64
+    assert (expected > 0.2).sum() >= 20  # not trivially open: the floor and the wall see each other
+    end = (np.abs(points[:, 0] - 0.5) < 1e-9) & (np.abs(points[:, 2] - 0.5) < 1e-9) & (np.abs(points[:, 1]) > 0.99)
+    assert ao[end & (np.abs(normals[:, 1]) < 0.5)] == pytest.approx(np.full(4, 0.25), abs=0.07)
+
+
+def test_thickness_of_an_l_prism_matches_rays_pushed_along_themselves():
+    """Thickness on the L against the same reference: a ray counts where its first hit (pushed along itself) is a
+    back face, at that distance; elsewhere it left the shape at its vertex and is left out."""
+    points, tri, normals = rectangles(L_PRISM)
+    pattern = np.arange(16) + 0.5
+    radius, angle = np.sqrt(pattern / 16) * math.sin(math.radians(30)), pattern * math.pi * (3.0 - math.sqrt(5.0))
+    lifted = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), -np.sqrt(1.0 - radius ** 2)])
+    t, back = pushed_along_the_ray(points, tri, normals, lifted, math.inf)
+    expected = np.nanmedian(np.where(back, t, np.nan), axis=1)
+    depth = thickness(points, tri, normals, rays=16, cone_degrees=30)
+    assert np.all(np.isfinite(expected))
+    assert depth == pytest.approx(expected, rel=0.01)
 
 
 def test_box_glb_corner_thickness_and_width_mask(models_dir):
@@ -260,29 +272,55 @@ def test_box_glb_corner_thickness_and_width_mask(models_dir):
     assert masks["width"].min() >= 0.2 + 0.8 * math.cos(math.radians(30))  # was 0.2 (thickness 0)
 
 
-def test_alien_concave_edge_vertex(models_dir):
-    """alien.glb mesh 2 at (0.1, 0.26, 0.1): a floor (+y) meets a wall (-z); its floor and wall copies see half their
-    hemisphere go into the other face's solid; a copy only on a zero-area triangle does not count. It was written
-    R = 0 (every ray of every copy blocked at t = 0)."""
+def alien_mesh(models_dir, mesh):
     from toonprep.gltf import load
-    from toonprep.steps.bake_masks import Options, _normals, compute_masks
+    from toonprep.steps.bake_masks import _normals
 
-    prims = [p for p in load(str(models_dir / "alien.glb")).primitives() if p.mesh_index == 2]
+    prims = [p for p in load(str(models_dir / "alien.glb")).primitives() if p.mesh_index == mesh]
     points = np.concatenate([p.positions for p in prims]).astype(np.float64)
     offsets = np.cumsum([0] + [len(p.positions) for p in prims])
     tri = np.concatenate([p.triangles.astype(np.int64) + o for p, o in zip(prims, offsets, strict=False)])
-    normals = np.concatenate([_normals(p) for p in prims])
+    return points, tri, np.concatenate([_normals(p) for p in prims])
+
+
+def test_alien_concave_corner_vertex(models_dir):
+    """alien.glb mesh 2 at (0.1, 0.26, 0.1): a floor (+y) meets a wall (-z) that ends there (its end face x = 0.1
+    faces +x). The wall copy sees the floor under half its hemisphere; the floor copy sees the wall only on the side
+    where it is: a quarter. A fourth copy lies only on a zero-area triangle and does not count. It was written R = 0
+    (every ray of every copy blocked at t = 0)."""
+    from toonprep.steps.bake_masks import Options, compute_masks
+
+    points, tri, normals = alien_mesh(models_dir, 2)
     here = np.flatnonzero(np.all(np.abs(points - [0.1, 0.26, 0.1]) < 1e-6, axis=1))
     diagonal = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     ao = ambient_occlusion(points, tri, normals, rays=1024, max_distance=0.25 * diagonal)
     floor, wall = (here[np.abs(normals[here] @ axis - 1.0) < 1e-6][0] for axis in ([0, 1, 0], [0, 0, -1]))
-    assert ao[floor] == pytest.approx(0.5, abs=0.03) and ao[wall] == pytest.approx(0.5, abs=0.03)
+    assert ao[floor] == pytest.approx(0.25, abs=0.03) and ao[wall] == pytest.approx(0.5, abs=0.03)
     faced = np.isin(here, tri[np.linalg.norm(np.cross(points[tri[:, 1]] - points[tri[:, 0]],
                                                      points[tri[:, 2]] - points[tri[:, 0]]), axis=1) > 0])
     assert len(here) == 4 and faced.sum() == 3
     offset = compute_masks(points, tri, normals, Options(shadow_offset="ao"))["offset"][here]
     ao64 = ambient_occlusion(points, tri, normals, rays=64, max_distance=0.25 * diagonal)[here]
     assert np.all(offset == 0.5 - 0.5 * ao64[faced].mean()) and offset[0] > 0.2
+
+
+@pytest.mark.parametrize("mesh", [2, 3])
+def test_alien_closed_meshes_match_rays_pushed_along_themselves(models_dir, mesh):
+    """alien.glb's box-modelled body parts (closed, consistently wound, hard edges everywhere: 30 and 42 of their
+    vertices had AO 1) against the independent reference, every vertex on a real face."""
+    points, tri, normals = alien_mesh(models_dir, mesh)
+    faced = np.zeros(len(points), bool)
+    faced[tri[np.linalg.norm(np.cross(points[tri[:, 1]] - points[tri[:, 0]],
+                                      points[tri[:, 2]] - points[tri[:, 0]]), axis=1) > 0].reshape(-1)] = True
+    reach = 0.25 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    pattern = np.arange(64) + 0.5
+    radius, angle = np.sqrt(pattern / 64), pattern * math.pi * (3.0 - math.sqrt(5.0))
+    lifted = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), np.sqrt(1.0 - radius ** 2)])
+    t, back = pushed_along_the_ray(points, tri, normals, lifted, reach)
+    expected = (np.isfinite(t) & (t <= reach) | back).mean(axis=1)
+    ao = ambient_occlusion(points, tri, normals, rays=64, max_distance=reach)
+    assert np.abs(ao - expected)[faced].max() <= 1.0 / 64
+    assert ao[faced].max() < 1.0 and (expected[faced] > 0.2).sum() >= 20
 
 
 def test_a_copy_on_no_real_face_is_left_out_of_the_position_average():

@@ -23,15 +23,23 @@
 
 The vertex's own faces: those with a corner at its position (exactly equal: its weld group,
 :func:`toonprep.geometry.weld.weld_positions`) and, for a T-junction, a face hit within the offset whose plane
-passes through the position (within 1e-7 of the diagonal: float32 rounding). The normals and the weld group decide,
-not the hit distance, so a real face 1e-5 of the diagonal away still counts. A start can meet an own face only
-where it lies on or behind the plane of one: where a face at the position leans more than ``acos(RISK) = 84``
-degrees from the vertex normal (for thickness ``acos(sin(cone) + RISK)``, 53 degrees at 30: then a ray of the cone
-can leave through it), or the start lies within ``RISK`` (``sin(cone) + RISK``) of the offset from any face: hard
-edges and corners, folds, T-junctions. Only those vertices' rays are cast again, listing every face along them
-(Embree's ``list_intersections``), and the rules applied to each hit; every other vertex keeps the first hit
+passes through the position (within 1e-7 of the diagonal: float32 rounding). The start lies on those of them whose
+closed triangle is within 1e-7 of the diagonal of it (found from the geometry, whichever Embree lists, and any it
+lists within the offset). Where the start lies on one face, the ray goes into the shape there iff it goes behind it
+(``d . m < 0``); on several (an edge or corner): behind all of them, in; in front of all, out; behind ``a`` but in
+front of ``b``, in where that crease is concave (``b`` in front of ``a``'s plane: the shape is the union of both
+sides), out where it is convex, and in with several such pairs only when all are concave. An own face hit further
+along (a grazing ray) counts by its own side. The normals, the weld group and the corners decide, not the hit
+distance, so a real face 1e-5 of the diagonal away still counts. A start can meet an own face only where it lies on
+or behind the plane of one: where a face at the position leans more than ``acos(RISK) = 84`` degrees from the
+vertex normal (for thickness ``acos(sin(cone) + RISK)``, 53 degrees at 30: then a ray of the cone can leave through
+it), or the start lies within ``RISK`` (``sin(cone) + RISK``) of the offset from any face: hard edges and corners,
+folds, T-junctions. Only those vertices' rays are cast again, listing every face along them (Embree's
+``list_intersections``), and the rules applied to each hit; every other vertex keeps the first hit
 (``test_occlusions`` / ``cast_rays``), where the rules change nothing. Hits are reduced in a fixed order (ties by
-face index), so the result does not depend on the order Embree lists them in.
+face index), so the result does not depend on the order Embree lists them in. On closed, consistently wound
+meshes this gives what rays started along themselves (never on a face) give, a back-face first hit meaning the ray
+went into the shape (tests/test_bake_masks_geometry.py: an L-prism, alien.glb's body parts).
 
 Both need open3d (the ``open3d`` extra and Debian's ``libusb-1.0-0``); a missing one is a ``ToonprepError``.
 Rays are cast in chunks of about 4M, so memory stays around 100 MB whatever the mesh size.
@@ -148,7 +156,17 @@ def _cast(points, tri, unit, lifted, seed, *, occlusion, limit, outward=1.0):
     offset = _OFFSET * diagonal
     near = scene.compute_distance(o3d.core.Tensor(start.astype(np.float32))).numpy() < (lean + _RISK) * offset
     lit = np.einsum("ij,ij->i", unit, unit) > 0.0
-    risky = np.flatnonzero(lit & (near | _at_risk(unit, groups, tri, facing, lean + _RISK)))
+    fan_vertex, fan_face = _fan(groups, tri, facing)
+    leaning = np.einsum("ij,ij->i", unit[fan_vertex], facing[fan_face]) < lean + _RISK
+    flagged = np.zeros(n, bool)
+    flagged[fan_vertex[leaning]] = True
+    flagged &= lit
+    flagged |= lit & near
+    risky = np.flatnonzero(flagged)
+    # the faces each start lies on (its closed triangle within _ON of the offset), whichever Embree lists
+    pair = np.flatnonzero(flagged[fan_vertex])
+    pair = pair[_touches(start[fan_vertex[pair]], points, tri[fan_face[pair]], facing[fan_face[pair]], _ON * offset)]
+    on_vertex, on_face = fan_vertex[pair], fan_face[pair]
     step = max(1, _LIST_RAYS // m)
     for lo in range(0, len(risky), step):
         chosen = risky[lo:lo + step]
@@ -158,6 +176,13 @@ def _cast(points, tri, unit, lifted, seed, *, occlusion, limit, outward=1.0):
         ray = hits["ray_ids"].astype(np.int64)
         face = hits["primitive_ids"].astype(np.int64)
         t = hits["t_hit"]
+        # every ray also starts on its vertex's start faces: add them as hits at t = 0
+        local = np.searchsorted(chosen, on_vertex)
+        mine = (local < len(chosen)) & (chosen[np.minimum(local, len(chosen) - 1)] == on_vertex)
+        extra = (local[mine][:, None] * m + np.arange(m)[None, :]).reshape(-1)
+        ray = np.concatenate([ray, extra])
+        face = np.concatenate([face, np.repeat(on_face[mine], m)])
+        t = np.concatenate([t, np.zeros(len(extra), t.dtype)])
         vertex = chosen[ray // m]
         # a face through the vertex: one at its position, or (a T-junction) one hit within the offset whose plane
         # passes through the vertex's position to float32 precision
@@ -206,21 +231,31 @@ def _start_inside(ray, face, along, on, points, tri, facing, count, default):
     return inside
 
 
-def _at_risk(unit, groups, tri, facing, below):
-    """(n,) bool: vertices with a non-degenerate face at their position whose normal ``m`` has ``n . m < below``
-    (their start may lie on or behind its plane). Every (vertex, face) pair of a position, vectorised."""
+def _fan(groups, tri, facing):
+    """(vertex, face) int64 pairs: every vertex with every non-degenerate face that has a corner at its position
+    (a face twice where two of its corners share it), vectorised."""
+    n = len(groups)
     live = np.flatnonzero(np.einsum("ij,ij->i", facing, facing) > 0.0)
     corner_group = groups[tri[live]].reshape(-1)
     order = np.argsort(corner_group, kind="stable")
-    count = np.bincount(corner_group, minlength=len(unit)) if len(corner_group) else np.zeros(len(unit), np.int64)
+    count = np.bincount(corner_group, minlength=n) if len(corner_group) else np.zeros(n, np.int64)
     first = np.concatenate([[0], np.cumsum(count)[:-1]])
     per_vertex = count[groups]
-    vertex = np.repeat(np.arange(len(unit)), per_vertex)
+    vertex = np.repeat(np.arange(n), per_vertex)
     slot = np.arange(len(vertex)) - np.repeat(np.cumsum(per_vertex) - per_vertex, per_vertex)
-    face = live[order[first[groups[vertex]] + slot] // 3]
-    risky = np.zeros(len(unit), bool)
-    risky[vertex[np.einsum("ij,ij->i", unit[vertex], facing[face]) < below]] = True
-    return risky
+    return vertex, live[order[first[groups[vertex]] + slot] // 3]
+
+
+def _touches(point, points, corners, facing, tolerance):
+    """(k,) bool: ``point`` (k, 3) lies within ``tolerance`` of the closed triangle ``corners`` (k, 3) (unit normal
+    ``facing``): of its plane, and of its inside of each edge line."""
+    a, b, c = (points[corners[:, k]] for k in range(3))
+    on = np.abs(np.einsum("ij,ij->i", point - a, facing)) <= tolerance
+    for p, q in ((a, b), (b, c), (c, a)):
+        inward = np.cross(facing, q - p)
+        length = np.linalg.norm(inward, axis=1)
+        on &= np.einsum("ij,ij->i", point - p, inward) >= -tolerance * length
+    return on
 
 
 def _blocked(ray, t, ignored, limit, inside):
