@@ -206,6 +206,15 @@ def pushed_along_the_ray(points, triangles, normals, lifted, reach, delta=1e-4):
     return t, np.isfinite(t) & back
 
 
+def pushed_occlusion(points, triangles, normals, reach, rays=64):
+    """The reference's AO with the kernel's 64-ray pattern (a Fibonacci spiral over the disk, lifted)."""
+    k = np.arange(rays) + 0.5
+    radius, angle = np.sqrt(k / rays), k * math.pi * (3.0 - math.sqrt(5.0))
+    lifted = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), np.sqrt(1.0 - radius ** 2)])
+    t, back = pushed_along_the_ray(points, triangles, normals, lifted, reach)
+    return (np.isfinite(t) & (t <= reach) | back).mean(axis=1)
+
+
 def test_a_lone_box_corner_is_open_and_a_unit_deep():
     """Every vertex of a unit cube is a corner whose inward start lies on the two side faces (it got 0 thickness);
     the outward rays of a convex corner hit nothing."""
@@ -232,11 +241,7 @@ def test_occlusion_of_an_l_prism_matches_rays_pushed_along_themselves(reach):
     """Every vertex of the L against the independent reference, also the ends of the inner edge, where it meets an
     end cap: the floor and wall copies there see a quarter of their hemisphere go into the other part's solid."""
     points, tri, normals = rectangles(L_PRISM)
-    pattern = np.arange(64) + 0.5
-    radius, angle = np.sqrt(pattern / 64), pattern * math.pi * (3.0 - math.sqrt(5.0))
-    lifted = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), np.sqrt(1.0 - radius ** 2)])
-    t, back = pushed_along_the_ray(points, tri, normals, lifted, reach)
-    expected = (np.isfinite(t) & (t <= reach) | back).mean(axis=1)
+    expected = pushed_occlusion(points, tri, normals, reach)
     ao = ambient_occlusion(points, tri, normals, rays=64, max_distance=reach)
     assert np.abs(ao - expected).max() <= 1.0 / 64
     assert (expected > 0.2).sum() >= 20  # not trivially open: the floor and the wall see each other
@@ -313,11 +318,7 @@ def test_alien_closed_meshes_match_rays_pushed_along_themselves(models_dir, mesh
     faced[tri[np.linalg.norm(np.cross(points[tri[:, 1]] - points[tri[:, 0]],
                                       points[tri[:, 2]] - points[tri[:, 0]]), axis=1) > 0].reshape(-1)] = True
     reach = 0.25 * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
-    pattern = np.arange(64) + 0.5
-    radius, angle = np.sqrt(pattern / 64), pattern * math.pi * (3.0 - math.sqrt(5.0))
-    lifted = np.column_stack([radius * np.cos(angle), radius * np.sin(angle), np.sqrt(1.0 - radius ** 2)])
-    t, back = pushed_along_the_ray(points, tri, normals, lifted, reach)
-    expected = (np.isfinite(t) & (t <= reach) | back).mean(axis=1)
+    expected = pushed_occlusion(points, tri, normals, reach)
     ao = ambient_occlusion(points, tri, normals, rays=64, max_distance=reach)
     assert np.abs(ao - expected)[faced].max() <= 1.0 / 64
     assert ao[faced].max() < 1.0 and (expected[faced] > 0.2).sum() >= 20
