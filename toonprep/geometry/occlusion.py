@@ -149,11 +149,20 @@ def _cast(points, tri, unit, lifted, seed, *, occlusion, limit, outward=1.0):
             out[lo:hi] = scene.test_occlusions(tensor, tfar=limit).numpy().reshape(hi - lo, m)
         else:
             out[lo:hi] = scene.cast_rays(tensor)["t_hit"].numpy().reshape(hi - lo, m)
+    _recast_self_hits(scene, points, tri, unit, start, frames, turn, pattern, out, occlusion=occlusion, limit=limit,
+                      offset=_OFFSET * diagonal)
+    return out
+
+
+def _recast_self_hits(scene, points, tri, unit, start, frames, turn, pattern, out, *, occlusion, limit, offset):
+    """Cast again the rays of the vertices whose start may lie on or behind one of their own faces, listing every
+    hit, and write their results into ``out`` by the rules of the module docstring."""
+    o3d = _open3d()
+    n, m = out.shape
     groups, _ = weld_positions(points, 0.0)
     facing = face_normals(points, tri).astype(np.float64)  # (0, 0, 0) for a degenerate triangle
     # the sine of the widest tilt of a ray off -normal (thickness): a face leaning less than that can be left by one
-    lean = 0.0 if occlusion else float(np.sqrt(np.max(lifted[:, 0] ** 2 + lifted[:, 1] ** 2)))
-    offset = _OFFSET * diagonal
+    lean = 0.0 if occlusion else float(np.sqrt(np.max(pattern[:, 0] ** 2 + pattern[:, 1] ** 2)))
     near = scene.compute_distance(o3d.core.Tensor(start.astype(np.float32))).numpy() < (lean + _RISK) * offset
     lit = np.einsum("ij,ij->i", unit, unit) > 0.0
     fan_vertex, fan_face = _fan(groups, tri, facing)
@@ -197,7 +206,6 @@ def _cast(points, tri, unit, lifted, seed, *, occlusion, limit, outward=1.0):
         else:
             out[chosen] = _first_distance(ray, face, t, on | (later & (along <= 0.0)), later & (along > 0.0),
                                           inside).reshape(-1, m)
-    return out
 
 
 def _start_inside(ray, face, along, on, points, tri, facing, count, default):
