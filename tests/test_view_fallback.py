@@ -1,11 +1,11 @@
 """The desktop window under trouble: a machine too slow for the drag budget, and a display that goes away.
 
-1. The half-size drag fallback (:data:`toonprep.window.DRAG_FRAME_BUDGET`): a real window in this process on a
-   private Xvfb, driven through VTK's interactor events (what the X event loop calls) and the window's own render,
-   with the budget set so small that this machine misses it, or so large that it meets it (the frame times are
-   measured, not faked). Oracles: the pictures the X server shows (ImageMagick's ``import``) against the renderer's
-   own frames for the same camera, and the still frame after release against ``toonprep preview`` run with the
-   command line the window prints.
+1. The half-size drag fallback (:data:`toonprep.window.DRAG_FRAME_BUDGET`): a real window on the module's Xvfb,
+   built in a Python process of its own (:func:`drive`) and driven through VTK's interactor events (what the X
+   event loop calls) and the window's own render, with the budget set so small that this machine misses it, or so
+   large that it meets it (the frame times are measured, not faked). Oracles: the pictures the X server shows
+   (ImageMagick's ``import``) against the renderer's own frames for the same camera, and the still frame after
+   release against ``toonprep preview`` run with the command line the window prints.
 2. A display that goes away: an Xvfb that ends once the display check has closed its connection (``-terminate``,
    before the window opens) or is killed while the window is open: one ``toonprep: error: ...`` line and exit
    status 2 (paint: nothing saved, the autosave kept and named).
@@ -15,11 +15,12 @@ Skips without Xvfb/xdotool/import unless TOONPREP_REQUIRE_DISPLAY=1 (as tests/te
 
 from __future__ import annotations
 
-import gc
 import io
+import json
 import os
 import shlex
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -37,30 +38,40 @@ from toonprep.window import Panel, ToonWindow
 SIZE = (320, 240)  # even: a half-size frame enlarged is exactly blocks of 2 x 2
 
 
-@pytest.fixture
-def open_window(xserver, monkeypatch):  # noqa: F811
-    """``open_window(model)``: a ToonWindow in this process on the module's Xvfb (HUD off), its first frame shown;
-    closed and freed after the test (a VTK window freed after the display ended would talk to a dead server, and
-    Xlib would end pytest)."""
-    windows: list[ToonWindow] = []
+def drive(model: str, out: str, budget: float, count: int) -> None:
+    """In a process of its own (``python -c``; a VTK that made an offscreen window before keeps making them): a
+    ToonWindow on ``model`` (HUD off) with :data:`DRAG_FRAME_BUDGET` = ``budget`` seconds, ``count`` drags
+    (:func:`drag`); writes ``out/drags.npz``: per drag the picture held, the still frame after release and the
+    renderer's full- and half-size drag frames for that camera, and ``out/drags.json``: per drag the frames shown
+    through shared memory and the preview command line."""
+    toonprep.window.DRAG_FRAME_BUDGET = budget
+    window = ToonWindow([Panel(Path(model).name, load(model), Path(model))], RenderOptions(size=SIZE, samples=None),
+                        show_hud=False)
+    window.render()
+    pictures, records = {}, []
+    for n in range(count):
+        pictures[f"held{n}"], direct, pictures[f"still{n}"] = drag(window, dict(os.environ))
+        pictures[f"full{n}"] = window.frame(fast=True)[..., :3]
+        pictures[f"half{n}"] = window.frame(fast=True, scale=0.5)[..., :3]
+        records.append({"direct": direct, "command": window.preview_command()})
+    window.close()
+    np.savez(Path(out) / "drags.npz", **pictures)
+    (Path(out) / "drags.json").write_text(json.dumps(records))
 
-    def make(model: Path) -> ToonWindow:
-        monkeypatch.setenv("DISPLAY", xserver["DISPLAY"])
-        window = ToonWindow([Panel(model.name, load(model), model)], RenderOptions(size=SIZE, samples=None),
-                            show_hud=False)
-        windows.append(window)
-        window.render()
-        return window
 
-    yield make
-    while windows:
-        windows.pop().close()
-    gc.collect()
+def drags(env: dict, model: Path, out: Path, budget: float, count: int) -> tuple[dict, list[dict]]:
+    """:func:`drive` run on the display of ``env``: (its pictures, its records)."""
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_view_fallback as t; "
+            f"t.drive({str(model)!r}, {str(out)!r}, {budget!r}, {count})")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    with np.load(out / "drags.npz") as data:
+        pictures = dict(data)
+    return pictures, json.loads((out / "drags.json").read_text())
 
 
 def preview(command: str, out: Path) -> np.ndarray:
-    """``toonprep preview`` run as a process with the window's command line: its picture (H, W, 3). (Not in this
-    process: its EGL context made current on the thread that holds VTK's GLX context draws garbage.)"""
+    """``toonprep preview`` run as a process with the window's command line: its picture (H, W, 3)."""
     from PIL import Image
 
     words = shlex.split(command.split("   #")[0])
@@ -79,9 +90,10 @@ def shown(window: ToonWindow, env: dict) -> np.ndarray:
 
 
 def drag(window: ToonWindow, env: dict, moves: int = 8) -> tuple[np.ndarray, int, np.ndarray]:
-    """A left drag (orbit) of ``moves`` pointer steps, each followed by the window's render as its timer does:
-    (the picture shown while the button is still held, once the frame of the last camera is in, the number of drag
-    frames that went through X shared memory, the picture shown after release: the still frame)."""
+    """A left drag (orbit) of ``moves`` pointer steps through VTK's interactor events, each followed by the
+    window's render as its timer does: (the picture shown while the button is still held, once the frame of the
+    last camera is in, the number of drag frames that went through X shared memory, the picture shown after
+    release: the still frame)."""
     events = window.interactor
     x, y = 160, 120
     events.SetEventInformation(x, y, 0, 0)
@@ -109,34 +121,30 @@ def blocks(picture: np.ndarray) -> float:
 
 
 def enlarged(frame: np.ndarray) -> np.ndarray:
-    return np.repeat(np.repeat(frame[..., :3], 2, axis=0), 2, axis=1)
+    return np.repeat(np.repeat(frame, 2, axis=0), 2, axis=1)
 
 
-def test_a_missed_budget_makes_later_drags_half_size_and_the_still_frame_stays_full(xserver, open_window,  # noqa: F811
-                                                                                    tmp_path, monkeypatch):
-    monkeypatch.setattr(toonprep.window, "DRAG_FRAME_BUDGET", 1e-6)  # no machine draws a frame in a microsecond
-    window = open_window(shapes_document(tmp_path / "f.glb"))
-    first, direct, _ = drag(window, xserver)
-    assert direct >= 2 and np.array_equal(first, window.frame(fast=True)[..., :3])  # full size: still unknown
-    assert blocks(first) > 0.02  # edges cut through 2 x 2 blocks at full size
-    for turn in range(2):  # every drag after the slow one
-        held, direct, still = drag(window, xserver)
-        assert blocks(held) == 0.0, turn  # blocky: every pixel of a half-size frame shown 2 x 2 ...
-        assert np.array_equal(held, enlarged(window.frame(fast=True, scale=0.5))), turn  # ... the renderer's
-        assert direct >= 2, turn  # through X shared memory, as the full-size drag frames
-        assert blocks(still) > 0.02, turn  # on release: the full-size still frame ...
-        assert_same_picture(still, preview(window.preview_command(), tmp_path / f"p{turn}.png"))  # ... preview's
-        assert (np.abs(held.astype(int) - still).sum(axis=2) > 30).mean() > 0.005  # (the two differ visibly)
+def test_a_missed_budget_makes_later_drags_half_size_and_the_still_frame_stays_full(xserver, tmp_path):  # noqa: F811
+    model = shapes_document(tmp_path / "f.glb")
+    p, records = drags(xserver, model, tmp_path, 1e-6, 3)  # no machine draws a frame in a microsecond
+    assert records[0]["direct"] >= 2 and np.array_equal(p["held0"], p["full0"])  # full size: the speed unknown yet
+    assert blocks(p["held0"]) > 0.02  # edges cut through 2 x 2 blocks at full size
+    for n in (1, 2):  # every drag after the slow one
+        assert blocks(p[f"held{n}"]) == 0.0, n  # blocky: every pixel of a half-size frame shown 2 x 2 ...
+        assert np.array_equal(p[f"held{n}"], enlarged(p[f"half{n}"])), n  # ... the renderer's half-size frame
+        assert records[n]["direct"] >= 2, n  # through X shared memory, as the full-size drag frames
+        assert blocks(p[f"still{n}"]) > 0.02, n  # on release: the full-size still frame, preview's picture
+        assert_same_picture(p[f"still{n}"], preview(records[n]["command"], tmp_path / f"p{n}.png"))
+        assert (np.abs(p[f"held{n}"].astype(int) - p[f"still{n}"]).sum(axis=2) > 30).mean() > 0.005, n
 
 
-def test_drags_stay_full_size_while_the_budget_is_met(xserver, open_window, tmp_path, monkeypatch):  # noqa: F811
-    monkeypatch.setattr(toonprep.window, "DRAG_FRAME_BUDGET", 1000.0)  # seconds: met by any machine
-    window = open_window(shapes_document(tmp_path / "m.glb"))
-    for turn in range(3):
-        held, direct, still = drag(window, xserver)
-        assert direct >= 2, turn
-        assert blocks(held) > 0.02 and np.array_equal(held, window.frame(fast=True)[..., :3]), turn
-    assert_same_picture(still, preview(window.preview_command(), tmp_path / "p.png"))
+def test_drags_stay_full_size_while_the_budget_is_met(xserver, tmp_path):  # noqa: F811
+    model = shapes_document(tmp_path / "m.glb")
+    p, records = drags(xserver, model, tmp_path, 1000.0, 3)  # seconds: met by any machine
+    for n in range(3):
+        assert records[n]["direct"] >= 2, n
+        assert blocks(p[f"held{n}"]) > 0.02 and np.array_equal(p[f"held{n}"], p[f"full{n}"]), n
+    assert_same_picture(p["still2"], preview(records[2]["command"], tmp_path / "p.png"))
 
 
 def private_xvfb(*extra: str) -> tuple[subprocess.Popen, dict]:
@@ -196,7 +204,7 @@ def test_a_display_killed_while_the_window_is_open_is_one_line_and_exit_2(xserve
             while not recovery.exists():
                 assert time.monotonic() < deadline, "no autosave"
                 time.sleep(0.1)
-        server.kill()
+        server.terminate()  # the X server ends (SIGTERM: it leaves no lock file behind in /tmp)
         server.wait(10)
         code, _, err = window.close(timeout=60)
     finally:

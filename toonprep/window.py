@@ -406,8 +406,9 @@ class ToonWindow:
         if _x11() and self.window.GetClassName() != "vtkXOpenGLRenderWindow":
             problem = display_problem()
             if problem is None:
-                raise ToonprepError(f"VTK made no X window (a {self.window.GetClassName()}): the window needs a VTK "
-                                    "built with X11")
+                raise ToonprepError(f"VTK made no X window but a {self.window.GetClassName()} (VTK keeps the kind "
+                                    "of the first window a process made: one made without a display is offscreen; "
+                                    "or VTK was built without X11)")
             raise ToonprepError(self._lost_message("before the window opened") if os.environ.get("DISPLAY") else
                                 f"the window cannot open: {problem}")
         self.window.SetSize(*size)
