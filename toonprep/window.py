@@ -18,9 +18,10 @@ into the X window through shared memory with the HUD as VTK last drew it blended
 :data:`DRAG_FRAME_BUDGET`, later drags render half the pixels a side, shown the same way with each pixel repeated
 (blocks of 2 x 2). On release the still frame follows, through VTK, as ``toonprep preview`` renders it.
 
-A display that goes away: before the window is open (VTK then falls back to an offscreen window), the constructor
-raises :class:`ToonprepError`; once it is open (Xlib's I/O error), the process ends with the CLI's one line
-``toonprep: error: ...`` and exit status 2 (:meth:`ToonWindow._display_lost`; paint's autosave stays).
+A display that goes away: before the window is open (VTK then falls back to an offscreen window, or the X
+connection the window opens for VTK fails), the constructor raises :class:`ToonprepError`; once it is open (Xlib's
+I/O error), the process ends with the CLI's one line ``toonprep: error: ...`` and exit status 2
+(:meth:`ToonWindow._display_lost`; paint's autosave stays).
 
 Mouse: left drag orbits, shift + left (or middle) drag pans, right drag or the wheel zooms, ctrl + left drag turns
 the light direction. :class:`toonprep.paint.window.PaintWindow` adds the brush on top (paint = view + brush).
@@ -411,6 +412,12 @@ class ToonWindow:
                                     "or VTK was built without X11)")
             raise ToonprepError(self._lost_message("before the window opened") if os.environ.get("DISPLAY") else
                                 f"the window cannot open: {problem}")
+        if _x11() and _xlib() is not None:  # VTK gets a connection of ours: one it opened on a gone server crashes it
+            connection = _xlib().XOpenDisplay(os.environ["DISPLAY"].encode())
+            if not connection:
+                raise ToonprepError(self._lost_message("before the window opened"))
+            self._x_connection = connection  # open as long as the process (VTK's objects may use it until freed)
+            self.window.SetDisplayId(f"_{connection:016x}_p_void")
         self.window.SetSize(*size)
         self.window.SetWindowName(self.title)
         self.window.AddRenderer(self._view)
