@@ -318,6 +318,9 @@ def test_the_set_as_baked_is_an_attribute_once_paint_changed_the_live_set(tmp_pa
     session.apply(Stroke(Brush("mask", 0.5, 1.0, channel="color.a", value=0.3), ((0.0, 0.0, -1.0),)))
     session.write()
     session.doc.save(painted)
+    assert load(painted).primitives()[0].attributes.get("_TOONPREP_MASKS_BAKED_COLOR_0") is not None  # paint alone
+    reports = validator.validate_many([source, painted])
+    assert validator.unused_data(reports[painted]) == validator.unused_data(reports[source])
     again, twice = tmp_path / "again.glb", tmp_path / "twice.glb"
     run(THICKNESS, painted, again)
     run(THICKNESS, again, twice)

@@ -865,6 +865,7 @@ class PaintSession:
         Report: ``strokes``, ``dabs``, and ``primitives``: one entry per primitive written (``label``, ``mesh``,
         ``primitive``, ``normals``: vertices changed, ``channels``: {attribute: vertices changed}).
         """
+        from toonprep.steps.channel_safety import migrate_originals
         from toonprep.steps.normal_layers import migrate, paint_key, write_layer
 
         require(self._active is None, "finish the stroke before writing")
@@ -891,6 +892,7 @@ class PaintSession:
             if entry["normals"] or entry["channels"]:
                 written[key] = entry
         migrate(self.doc)  # an older toonprep's layer starts become vertex attributes (also when no normal changed)
+        migrate_originals(self.doc)  # kept originals, and bake-masks' set as baked once a mask changed it
         strokes = self.strokes
         before = self._previous
         options = {
