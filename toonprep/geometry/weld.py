@@ -41,14 +41,16 @@ def weld_positions(
 
     1. A triangle with two corners at distance ``<= D`` (bit-identical ones included) is *collapsed*: under the
        tolerance it has no area, like a triangle with two equal corners under the exact weld. Each such pair of its
-       corners is welded unconditionally, so a collapsed triangle always ends up with two corners in one group and
-       every kernel that reads the grouping sees it as degenerate (no adjacency slot, no edge, no normal). This is
-       what keeps a jittered split pole or a near-duplicate sliver from splitting a position.
-    2. Every other triangle keeps three groups: the remaining candidate welds (all pairs within ``D``) are taken one
-       at a time in order of increasing distance, ties by the two positions in lexicographic order (so the result
-       does not depend on vertex or triangle order), and a weld is refused when the two groups together would hold
-       two corners of one such triangle. Two positions within the tolerance that stay apart were kept apart by this
-       rule; it only acts on chains (corners more than ``D`` apart joined through a point between them).
+       corners is welded unconditionally (connected components), so a collapsed triangle always ends up with two
+       corners in one group: adjacency and feature edges see two corners on one position id (degenerate), outline
+       normals leave it out (:func:`kept_triangles`). This keeps a jittered split pole or a near-duplicate sliver
+       from splitting a position.
+    2. A triangle whose corners are in three groups after step 1 keeps them: the remaining candidate welds (all
+       pairs within ``D``) are taken one at a time in order of increasing distance, ties by the two positions in
+       lexicographic order (so the result does not depend on vertex or triangle order), and a weld is refused when
+       the two groups together would hold two corners of one such triangle. Two positions within the tolerance that
+       stay apart were kept apart by this rule; it only acts on chains (corners more than ``D`` apart joined through
+       points between them).
 
     Without refusals the result equals the unconstrained weld. At ``tolerance == 0`` ``triangles`` is only checked.
     :func:`kept_triangles` gives the triangles that did not collapse.
