@@ -12,6 +12,7 @@ shared and single dabs vary. Runs on the current DISPLAY, or starts a private Xv
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import sys
@@ -64,6 +65,8 @@ def main() -> None:
                 totals.append(done - start)
             session.end_stroke()
             window.close()
+            del window  # the VTK window and its X connection go before the private Xvfb does
+            gc.collect()
         median = statistics.median(totals)
         print(f"{len(session.positions):,} vertices, {len(session.triangles):,} triangles; brush radius "
               f"{session.default_radius:.3g}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")

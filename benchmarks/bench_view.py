@@ -16,6 +16,7 @@ current DISPLAY, or starts a private Xvfb when there is none.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import shutil
 import statistics
@@ -162,6 +163,8 @@ def main() -> None:
             load_after = os.getloadavg()[0]
             name = renderer.renderer_name
             window.close()
+            del window  # the VTK window and its X connection go before the private Xvfb does
+            gc.collect()
         print(f"{drawn:,} triangles at {width}x{height} on {name}; load average {load_before:.1f} before, "
               f"{load_after:.1f} after, on {os.cpu_count()} cores")
         print(f"orbit at full resolution (no MSAA): {rate:.1f} frames/s = {1000 / rate:.1f} ms a frame (interval "
