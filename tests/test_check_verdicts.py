@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from test_check import _raw_attribute
 
 from toonprep.check import check_document
 from toonprep.errors import ToonprepError
@@ -60,6 +61,30 @@ def test_extract_edges_lines_lost_still_fail(models_dir, tmp_path):
     report = check_document(_without_edges(load(path)))
     assert _failing(report) == ["file: the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone "
                                 "(12 crease edges in the meshes)"]
+
+
+def test_extract_edges_lines_lost_with_a_nan_position_reports_both(models_dir, tmp_path):
+    """The same cube, its edges mesh renamed away (a tool that drops names and extras) and one POSITION made NaN:
+    check reports both (exit 1), the lost lines without a count, since extract-edges refuses NaN positions (was:
+    exit 2, that refusal ending check)."""
+    path = _bake(models_dir, tmp_path, [{"name": "extract-edges", "types": ["crease"], "crease_angle": 60.0}],
+                 "Box.glb")
+    doc = load(path)
+    for mesh in doc.json["meshes"]:
+        if mesh.get("name", "").endswith("_toonprep_edges"):
+            mesh["name"] = "lines"
+            mesh.pop("extras", None)
+    prim = doc.primitives()[0]
+    positions = prim.positions.copy()
+    positions[5, 1] = np.nan  # toonprep refuses to write NaN: these bytes come from "another tool"
+    _raw_attribute(doc, prim, "POSITION", positions)
+    out = tmp_path / "nan.glb"
+    doc.save(out)
+    lost = "file: the feature-edge lines (extract-edges' *_toonprep_edges meshes) are gone"
+    failing = _failing(check_document(load(out)))
+    assert failing[0] == lost and len(failing) == 2 and "NaN" in failing[1], failing
+    done = subprocess.run(CLI + ["check", str(out), "-q"], capture_output=True, text=True)
+    assert done.returncode == 1 and done.stdout.splitlines() == failing, done.stderr
 
 
 def _replace_adjacency(doc, prim, adjacency):

@@ -387,16 +387,17 @@ def _check_edges(doc: Document, step: dict[str, Any], findings: list[Finding], n
         ):
             return
     kinds, expected = _expected_edges(doc, step)
-    if not expected:
+    if expected == 0:
         notes.append(f"extract-edges: the meshes have no {kinds} edges, so it added no edges mesh")
         return
-    findings.append(Finding("loss", "file", f"the feature-edge lines (extract-edges' *_toonprep_edges meshes) are "
-                            f"gone ({expected} {kinds} edges in the meshes)"))
+    counted = "" if expected is None else f" ({expected} {kinds} edges in the meshes)"
+    findings.append(Finding("loss", "file", "the feature-edge lines (extract-edges' *_toonprep_edges meshes) are "
+                            f"gone{counted}"))
 
 
-def _expected_edges(doc: Document, step: dict[str, Any]) -> tuple[str, int]:
+def _expected_edges(doc: Document, step: dict[str, Any]) -> tuple[str, int | None]:
     """(the recorded edge kinds, as words, and how many edges of them extract-edges finds in the meshes nodes
-    draw)."""
+    draw; None where extract-edges would refuse the meshes, e.g. NaN positions, which check reports on its own)."""
     from .steps.extract_edges import Options, edge_kinds, mesh_edges
 
     known = {f.name for f in dataclasses.fields(Options)}
@@ -408,8 +409,11 @@ def _expected_edges(doc: Document, step: dict[str, Any]) -> tuple[str, int]:
     drawn = {node["mesh"] for node in doc.json.get("nodes", []) if isinstance(node.get("mesh"), int)}
     prims = [p for p in doc.primitives(triangles_only=True) if p.mesh_index in drawn and "POSITION" in p.attributes]
     total = 0
-    for mesh in sorted({p.mesh_index for p in prims}):
-        total += sum(mesh_edges([p for p in prims if p.mesh_index == mesh], kinds, options)[1].values())
+    try:
+        for mesh in sorted({p.mesh_index for p in prims}):
+            total += sum(mesh_edges([p for p in prims if p.mesh_index == mesh], kinds, options)[1].values())
+    except ToonprepError:
+        total = None
     words = [kind.replace("_", "-") for kind in kinds]
     return (", ".join(words[:-1]) + " or " if len(words) > 1 else "") + words[-1], total
 

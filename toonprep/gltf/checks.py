@@ -33,6 +33,16 @@ SEMANTIC_TYPES = {
     "_TOONPREP_NORMAL_START_": ("VEC3",),  # toonprep's own: the normals a normal layer starts from
 }
 
+#: The accessor types glTF allows for a morph target's deltas of each semantic (a name ending in ``_`` is the
+#: ``_n`` family); a custom attribute's deltas may be of any type.
+TARGET_TYPES = {
+    "POSITION": ("VEC3",),
+    "NORMAL": ("VEC3",),
+    "TANGENT": ("VEC3",),
+    "TEXCOORD_": ("VEC2",),
+    "COLOR_": ("VEC3", "VEC4"),
+}
+
 
 #: The componentTypes glTF allows for primitive indices: UNSIGNED_BYTE, _SHORT, _INT. Any other (FLOAT, the signed
 #: types) would be read as garbage vertex numbers, so it is refused.
@@ -224,7 +234,9 @@ def check_records(gltf: dict[str, Any]) -> None:
     (gltfpack, glTF-Transform) keeps stale records, and ``check``/``inspect`` must still read it to report that.
     The commands that change a file check them on load (one error line before any work), and a save that renumbers
     accessors checks them first (``Document._remove_accessors``): never a KeyError, and never a record followed to
-    an accessor that is not the one it names."""
+    an accessor that is missing or of another type or row count than what it kept. Nothing more is checked: a record
+    left naming another accessor of an allowed type and the same count (a masks record moved to a TANGENT, VEC4 with
+    one row per vertex) is not detected here."""
     for m, mesh in enumerate(gltf.get("meshes", [])):
         for p, prim in enumerate(mesh.get("primitives", [])):
             for problem in stale_records(prim, gltf.get("accessors", [])):
@@ -245,12 +257,14 @@ class StaleRecord:
 def stale_records(prim: dict[str, Any], accessors: list[dict[str, Any]]) -> list[StaleRecord]:
     """toonprep's own records in one primitive's JSON that no longer hold: every ``accessor`` an entry names (the
     masks and adjacency records, the kept ``*.original.*`` sets, the generated NORMAL, old-form normal layers; ``null``
-    is a layer whose start is computed) exists and is what the record kept, and the outline record's ``channels``
-    are attribute names.
+    is a layer whose start is computed) exists and has the type and row count of what the record kept, and the
+    outline record's ``channels`` are attribute names. Only type and count: another accessor of the same shape
+    passes.
 
     What a record kept: ``adjacency`` a SCALAR of 6 indices per triangle; every other entry one row per vertex (the
-    POSITION count), of the types its ``channel`` allows (:data:`SEMANTIC_TYPES`; VEC3 in a morph ``target``; any
-    type for a custom channel), or VEC3 for the normals of a layer (``layer``) or a ``*.NORMAL`` key."""
+    POSITION count), of the types its ``channel`` allows (:data:`SEMANTIC_TYPES`; :data:`TARGET_TYPES` in a morph
+    ``target``; any type for a custom channel), or VEC3 for the normals of a layer (``layer``) or a ``*.NORMAL``
+    key."""
     extras = prim.get("extras")
     records = extras.get("toonprep") if isinstance(extras, dict) else None
     if not isinstance(records, dict):
@@ -294,12 +308,17 @@ def _recorded_shape(prim: dict[str, Any], key: str, entry: dict[str, Any],
         return ("SCALAR",), None if triangles is None else 6 * triangles
     channel = entry.get("channel")
     if isinstance(channel, str) and "target" in entry:
-        return ("VEC3",), vertices
+        return _types_of(TARGET_TYPES, channel), vertices
     if not isinstance(channel, str):
         channel = "NORMAL" if "layer" in entry or key.endswith(".NORMAL") else None
-    types = next((t for s, t in SEMANTIC_TYPES.items() if channel == s or (
+    return _types_of(SEMANTIC_TYPES, channel), vertices
+
+
+def _types_of(table: dict[str, tuple[str, ...]], channel: str | None) -> tuple[str, ...] | None:
+    """The types ``table`` allows for attribute ``channel`` (a key ending in ``_`` matches the ``_n`` family);
+    None (any type) for a channel it does not name."""
+    return next((t for s, t in table.items() if channel == s or (
         s.endswith("_") and channel is not None and channel.startswith(s))), None)
-    return types, vertices
 
 
 def _check_node(node: dict[str, Any], n: int, counts: dict[str, int]) -> None:
