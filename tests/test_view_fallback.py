@@ -9,6 +9,8 @@
 2. A display that goes away: an Xvfb that ends once the display check has closed its connection (``-terminate``,
    before the window opens) or is killed while the window is open: one ``toonprep: error: ...`` line and exit
    status 2 (paint: nothing saved, the autosave kept and named).
+3. Windows opened and closed one after another in one process: the process's sockets stay as many (each close
+   closes the X connection the window opened for VTK).
 
 Skips without Xvfb/xdotool/import unless TOONPREP_REQUIRE_DISPLAY=1 (as tests/test_view_desktop.py).
 """
@@ -216,3 +218,36 @@ def test_a_display_killed_while_the_window_is_open_is_one_line_and_exit_2(xserve
         assert f"not saved; {recovery} holds the finished strokes: --recover" in line
         assert len(load_strokes(recovery, Brush())) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["ball.glb"] + [recovery.name] * (command == "paint"))
+
+
+def open_and_close(model: str, out: str, count: int) -> None:
+    """In a process of its own (:func:`drive`): ``count`` windows on ``model`` one after another, each rendered and
+    closed, every other one through its event loop (:meth:`ToonWindow.run`, closed by the q key as a user would)
+    and the others directly; writes ``out/sockets.json``: the process's open sockets after each close."""
+    sockets = []
+    for n in range(count):
+        window = ToonWindow([Panel(Path(model).name, load(model), Path(model))],
+                            RenderOptions(size=SIZE, samples=None), show_hud=False)
+        if n % 2:
+            window.interactor.AddObserver("TimerEvent", lambda *_, w=window: w.key("q"))
+            window.run()
+        else:
+            window.render()
+            window.close()
+        assert window.frames >= 1, n
+        assert not window.interactor.GetInitialized(), n  # finalised: out of the set VTK's later loops poll
+        sockets.append(sum(os.readlink(f"/proc/self/fd/{fd}").startswith("socket:")
+                           for fd in os.listdir("/proc/self/fd") if os.path.exists(f"/proc/self/fd/{fd}")))
+    (Path(out) / "sockets.json").write_text(json.dumps(sockets))
+
+
+def test_closed_windows_leave_no_x_connection_behind(xserver, tmp_path):  # noqa: F811
+    """A long-lived process (a notebook, a test suite) opening and closing windows: each close also closes the X
+    connection the window opened for VTK, so the process's sockets do not grow with the windows it showed."""
+    model = shapes_document(tmp_path / "s.glb")
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_view_fallback as t; "
+            f"t.open_and_close({str(model)!r}, {str(tmp_path)!r}, 6)")
+    done = subprocess.run([sys.executable, "-c", code], env=xserver, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    sockets = json.loads((tmp_path / "sockets.json").read_text())
+    assert len(sockets) == 6 and sockets == [sockets[0]] * 6, sockets  # flat: each close closed its connection

@@ -416,7 +416,7 @@ class ToonWindow:
             connection = _xlib().XOpenDisplay(os.environ["DISPLAY"].encode())
             if not connection:
                 raise ToonprepError(self._lost_message("before the window opened"))
-            self._x_connection = connection  # open as long as the process (VTK's objects may use it until freed)
+            self._x_connection = connection  # closed by close(), once VTK's window is finalised
             self.window.SetDisplayId(f"_{connection:016x}_p_void")
         self.window.SetSize(*size)
         self.window.SetWindowName(self.title)
@@ -615,12 +615,25 @@ class ToonWindow:
         """Show the window until it is closed (q, Esc or the window manager)."""
         self.render()
         self.interactor.CreateRepeatingTimer(15)
-        self.interactor.Start()
+        self._looping = True
+        try:
+            self.interactor.Start()
+        finally:
+            self._looping = False
         self.close()
 
     def close(self) -> None:
-        """Close the window and free the scenes (idempotent)."""
+        """Close the window, its X connection and free the scenes (idempotent).
+
+        Called inside :meth:`run`'s event loop (q, Esc, the window manager) it only ends the loop (VTK's loop still
+        reads the connection when the callback returns); :meth:`run` closes the window once ``Start`` has returned.
+        The order: VTK's window is finalised (it drops the connection), then the interactor leaves VTK's set of
+        open interactors, whose connections every later VTK loop of the process polls, then the connection is
+        closed, Xlib's I/O error handler still ours (a display gone by then is still the one line and exit 2)."""
         if getattr(self, "_closed", True):
+            return
+        if getattr(self, "_looping", False):
+            self.interactor.TerminateApp()
             return
         self._closed = True
         self.on_close()
@@ -630,9 +643,13 @@ class ToonWindow:
         if self._presenter:
             self._presenter.close()
         self._presenter = False
-        self.interactor.TerminateApp()
-        self.window.Finalize()
         self.interactor.RemoveAllObservers()  # they hold this window (a cycle the collector cannot see through VTK)
+        self.interactor.TerminateApp()  # (nothing after the loop: it was terminated)
+        self.window.Finalize()  # VTK's window lets go of the connection (its display id is None now) ...
+        self.interactor.ProcessEvents()  # ... and so the interactor leaves the set every later VTK loop polls
+        connection, self._x_connection = getattr(self, "_x_connection", None), None
+        if connection:
+            _xlib().XCloseDisplay(connection)
         _on_lost_display(None)
         for panel in self.panels:
             if panel.scene is not None:
