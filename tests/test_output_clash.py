@@ -70,3 +70,46 @@ def test_a_ramp_png_that_is_the_embed_outputs_image_file_names_both(models_dir, 
     assert main(["bake-ramp", "--preset", "soft-skin", "-o", str(out / "ramp.png"), "--embed", str(source),
                  "--material", "Texture", "--embed-output", str(out / "box.gltf"), "-q"]) == 0
     assert {"ramp.png", "box.gltf", "box_img0.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_of_several_clashes_the_typed_path_is_named(tmp_path):
+    """A .gltf output and another .gltf output of the same name clash on every file they write; the line names the
+    one the user typed (a.gltf), not the first file the two share (a.bin, saved beside it)."""
+    proxy = Outputs(others="the glTF output")
+    proxy.add(tmp_path / "a.bin", b"proxy buffer", "--save-proxy", typed=False)
+    proxy.add(tmp_path / "a.gltf", b"{}", "--save-proxy")
+    assert proxy.typed == {tmp_path / "a.gltf"}
+    with pytest.raises(ToonprepError) as err:
+        merge_outputs(proxy, {tmp_path / "a.bin": b"buffer", tmp_path / "a.gltf": b"{}"})
+    assert str(err.value) == (f"--save-proxy and the glTF output name the same file {str(tmp_path / 'a.gltf')!r}: "
+                              "give each output its own path")
+    # typed in the first group, spelled otherwise in the second: the typed spelling is named
+    typed, beside = Outputs(), Outputs()
+    typed.add(tmp_path / "a.gltf", b"{}", "-o")
+    beside.add(tmp_path / "x" / ".." / "a.gltf", b"report", "--report", typed=False)
+    with pytest.raises(ToonprepError) as err:
+        merge_outputs(typed, beside)
+    assert str(err.value).startswith(f"-o and --report name the same file {str(tmp_path / 'a.gltf')!r}:")
+    # no typed path among the clashes: the first clash, as before
+    untyped = Outputs(others="the glTF output")
+    untyped.add(tmp_path / "a.bin", b"1", "--save-proxy", typed=False)
+    with pytest.raises(ToonprepError, match=r"same file '.*a\.bin'"):
+        merge_outputs(untyped, {tmp_path / "a.bin": b"2"})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_transfer_normals_save_proxy_and_output_on_one_gltf_names_it(models_dir, tmp_path, capsys):
+    """transfer-normals Duck.glb --save-proxy a.gltf -o a.gltf: the line names a.gltf (both were typed so), not
+    a.toonprep.bin or a.bin (files both would save beside it); nothing is written."""
+    source = models_dir / "Duck.glb"
+    if not source.exists():
+        pytest.skip("Duck.glb not in the models folder")
+    target = tmp_path / "a.gltf"
+    status = main(["transfer-normals", str(source), "--proxy", "smoothed", "--save-proxy", str(target),
+                   "-o", str(target)])
+    captured = capsys.readouterr()
+    assert status == 2 and captured.out == "", captured
+    assert captured.err.splitlines() == [
+        f"toonprep: error: --save-proxy and the glTF output name the same file {str(target)!r}: give each output its "
+        "own path"]
+    assert list(tmp_path.iterdir()) == []

@@ -86,7 +86,7 @@ def run(args: argparse.Namespace, ui: Any) -> dict[str, Any]:
     also = Outputs(others="the glTF output")  # the proxy and the output together: all of them or none
     if proxies is not None:
         for path, data in _proxy_document(proxies).output_files(args.save_proxy).items():
-            also.add(path, data, "--save-proxy")
+            also.add(path, data, "--save-proxy", typed=path == args.save_proxy)  # (not the .bin beside it)
     report["output"] = str(save_document(doc, args, ui, also=also))
     if proxies is not None:
         report["proxy_file"] = str(args.save_proxy)

@@ -47,47 +47,61 @@ class Outputs(dict):
     """``{path: bytes}`` that also says which output each file is, for the one line :func:`merge_outputs` refuses
     a clash with: ``roles[path]`` names it as the user did (``-o``, ``--record``, ``--listing``), and ``others``
     names the files of the groups it is merged with that carry no role (the files a glTF save adds, e.g.
-    ``the glTF output``). Build it with :meth:`add`."""
+    ``the glTF output``). ``typed`` holds the paths the user typed (``--save-proxy a.gltf``: a.gltf, not the
+    a.bin saved beside it): a clash on one of them is the one named. Build it with :meth:`add`."""
 
     def __init__(self, others: str | None = None) -> None:
         super().__init__()
         self.roles: dict[Path, str] = {}
+        self.typed: set[Path] = set()
         self.others = others
 
-    def add(self, path: Path, data: bytes, role: str) -> None:
-        """The file ``path`` with ``data``, the output the user named ``role`` (a path already added is refused:
-        one would replace the other)."""
+    def add(self, path: Path, data: bytes, role: str, typed: bool = True) -> None:
+        """The file ``path`` with ``data``, the output the user named ``role``; ``typed``: ``path`` is the one the
+        user typed, not a file saved beside it (a path already added is refused: one would replace the other)."""
         if Path(path) in self:
             raise _clash(self.roles.get(Path(path)), Path(path), role, Path(path))
         self[Path(path)] = data
         self.roles[Path(path)] = role
+        if typed:
+            self.typed.add(Path(path))
 
 
 def merge_outputs(*groups: Mapping[Path, bytes] | None) -> dict[Path, bytes]:
     """The files of ``groups`` as one ``{path: bytes}`` for :func:`write_files_atomic`, in order (give the group
     holding the file that references the others last). Two entries for the same file (also ``a/../b`` and ``b``, or
     a link) are refused: one would silently replace the other. The error names both outputs where the groups are
-    :class:`Outputs` (``--record and the glTF output name the same file 'out/a.bin'``), else both paths."""
+    :class:`Outputs` (``--record and the glTF output name the same file 'out/a.bin'``), else both paths, and the
+    file: of several clashes, the first on a path the user typed (:attr:`Outputs.typed`), else the first."""
     merged: dict[Path, bytes] = {}
-    seen: dict[str, tuple[Path, str | None]] = {}
+    seen: dict[str, tuple[Path, str | None, bool]] = {}
+    clashes: list[tuple[bool, ToonprepError]] = []
     others = next((g.others for g in groups if isinstance(g, Outputs) and g.others), None)
     for group in groups:
         roles = group.roles if isinstance(group, Outputs) else {}
+        typed = group.typed if isinstance(group, Outputs) else set()
         for path, data in (group or {}).items():
-            key, role = os.path.realpath(path), roles.get(Path(path), others)
+            key, role, is_typed = os.path.realpath(path), roles.get(Path(path), others), Path(path) in typed
             if key in seen:
-                raise _clash(seen[key][1], seen[key][0], role, Path(path))
-            seen[key] = (Path(path), role)
+                first, first_role, first_typed = seen[key]
+                shown = first if first_typed and not is_typed else Path(path)
+                clashes.append((first_typed or is_typed, _clash(first_role, first, role, Path(path), shown)))
+                continue
+            seen[key] = (Path(path), role, is_typed)
             merged[Path(path)] = data
+    if clashes:
+        raise next((err for typed_path, err in clashes if typed_path), clashes[0][1])
     return merged
 
 
-def _clash(first_role: str | None, first: Path, role: str | None, path: Path) -> ToonprepError:
-    """The one error line for two outputs that are one file: by their roles where known, else by their paths."""
+def _clash(first_role: str | None, first: Path, role: str | None, path: Path,
+           shown: Path | None = None) -> ToonprepError:
+    """The one error line for two outputs that are one file: by their roles where known, else by their paths;
+    the file named is ``shown`` (default ``path``)."""
     if first_role is None and role is None:
         return ToonprepError(f"{str(first)!r} and {str(path)!r} are the same file: give each output its own path")
     return ToonprepError(f"{first_role or repr(str(first))} and {role or repr(str(path))} name the same file "
-                         f"{str(path)!r}: give each output its own path")
+                         f"{str(shown or path)!r}: give each output its own path")
 
 
 def write_files_atomic(files: Mapping[Path, bytes]) -> None:
