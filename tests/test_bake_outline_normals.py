@@ -105,6 +105,28 @@ def test_weld_tolerance_closes_a_gap_that_the_exact_weld_keeps():
         assert np.allclose(n, diagonal(positions), atol=1e-4) == closed
 
 
+def test_a_tolerance_that_collapses_the_mesh_says_so():
+    """A --weld-tolerance above the mesh's feature size collapses its triangles (two corners within it): they add no
+    outline normal, and with none left the lighting normals are baked. That is said, not done silently; a tolerance
+    that collapses nothing says nothing."""
+    import warnings
+
+    positions, normals, triangles = cube_faces()
+
+    def bake(tolerance: float) -> np.ndarray:
+        doc = new_document()
+        add_mesh(doc, "cube", {"POSITION": positions, "NORMAL": normals}, triangles)
+        apply(doc, Options(weld_tolerance=tolerance))
+        return doc.primitives()[0].attribute("_OUTLINE_NORMAL")
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bake(1e-4)
+    with pytest.warns(UserWarning, match="collapses 12 of 12 triangles .*the lighting normals are used"):
+        collapsed = bake(10.0)
+    assert np.array_equal(collapsed, normals)
+
+
 def corpus_model(name: str) -> Path:
     path = MODELS / name
     if not path.exists():

@@ -479,6 +479,22 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     return job
 
 
+#: --weld-tolerance collapsing more than this fraction of a bake's triangles is warned about (a tolerance above the
+#: size of the mesh's features: those triangles add no outline normal, and where all collapse the lighting normals
+#: are used).
+COLLAPSE_WARNING_FRACTION = 0.01
+
+
+def _warn_collapsed(prims: list, triangles: int, kept: int, tolerance: float) -> None:
+    collapsed = triangles - kept
+    if triangles and collapsed > COLLAPSE_WARNING_FRACTION * triangles:
+        where = prims[0].label if len(prims) == 1 else f"{len(prims)} primitives welded together"
+        warnings.warn(f"{where}: --weld-tolerance {tolerance:g} collapses {collapsed} of {triangles} triangles (two "
+                      f"corners within it), which add no outline normal"
+                      + ("; with none left, the lighting normals are used" if kept == 0 else "")
+                      + ": is the tolerance larger than the mesh's smallest features?")
+
+
 def _warn_superseded(prim: Primitive, channel: str, superseded: list[str]) -> None:
     """Warn that the COLOR target replaces bake-masks' ``superseded`` masks in ``channel`` (an offset in rgb, a
     width in alpha an explicit ``--width`` replaces): what is lost from the shaded result and how to keep it."""
@@ -702,7 +718,9 @@ def _bake_set(
     points = _joined([_to_world_points(p, m) for p, m in zip(base, matrices, strict=True)])
     groups, _ = weld_positions(points, options.weld_tolerance, all_triangles if options.weld_tolerance > 0 else None)
     if options.weld_tolerance > 0:  # a triangle the weld collapsed (two corners within it) adds no normal
-        all_triangles = kept_triangles(all_triangles, groups)
+        kept = kept_triangles(all_triangles, groups)
+        _warn_collapsed(prims, len(all_triangles), len(kept), options.weld_tolerance)
+        all_triangles = kept
     world = outline_normals(points, all_triangles, groups, options.weighting, fallback)
     offsets = np.cumsum([0] + [p.vertex_count for p in prims])
     factors: list[dict[int | None, np.ndarray]] = [{} for _ in prims]  # None: the base shape; t: morph target t
