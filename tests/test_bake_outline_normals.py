@@ -108,7 +108,7 @@ def test_weld_tolerance_closes_a_gap_that_the_exact_weld_keeps():
 def test_a_tolerance_that_collapses_the_mesh_says_so():
     """A --weld-tolerance above the mesh's feature size collapses its triangles (two corners within it): they add no
     outline normal, and with none left the lighting normals are baked. That is said, not done silently; a tolerance
-    that collapses nothing says nothing."""
+    that collapses only slivers (next to no area, what it is meant to close) says nothing."""
     import warnings
 
     positions, normals, triangles = cube_faces()
@@ -122,7 +122,7 @@ def test_a_tolerance_that_collapses_the_mesh_says_so():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         bake(1e-4)
-    with pytest.warns(UserWarning, match="collapses 12 of 12 triangles .*the lighting normals are used"):
+    with pytest.warns(UserWarning, match="collapses 12 of 12 triangles .*100% of the area.*the lighting normals"):
         collapsed = bake(10.0)
     assert np.array_equal(collapsed, normals)
 

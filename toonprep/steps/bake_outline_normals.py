@@ -479,19 +479,28 @@ def _prepare(prim: Primitive, plan: Plan, options: Options) -> _Job:
     return job
 
 
-#: --weld-tolerance collapsing more than this fraction of a bake's triangles is warned about (a tolerance above the
-#: size of the mesh's features: those triangles add no outline normal, and where all collapse the lighting normals
-#: are used).
+#: --weld-tolerance collapsing triangles that hold more than this fraction of a bake's surface area is warned about
+#: (a tolerance above the size of the mesh's features: those triangles add no outline normal, and where all collapse
+#: the lighting normals are used). Slivers the tolerance is meant to close hold next to no area.
 COLLAPSE_WARNING_FRACTION = 0.01
 
 
-def _warn_collapsed(prims: list, triangles: int, kept: int, tolerance: float) -> None:
-    collapsed = triangles - kept
-    if triangles and collapsed > COLLAPSE_WARNING_FRACTION * triangles:
+def _warn_collapsed(prims: list, points: np.ndarray, triangles: np.ndarray, kept: np.ndarray,
+                    tolerance: float) -> None:
+    def area(tri: np.ndarray) -> float:
+        p = points[tri].astype(np.float64)
+        return float(np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())
+
+    if len(kept) == len(triangles):
+        return
+    total = area(triangles)
+    collapsed = total - area(kept)
+    if collapsed > COLLAPSE_WARNING_FRACTION * total or not len(kept):
         where = prims[0].label if len(prims) == 1 else f"{len(prims)} primitives welded together"
-        warnings.warn(f"{where}: --weld-tolerance {tolerance:g} collapses {collapsed} of {triangles} triangles (two "
-                      f"corners within it), which add no outline normal"
-                      + ("; with none left, the lighting normals are used" if kept == 0 else "")
+        warnings.warn(f"{where}: --weld-tolerance {tolerance:g} collapses {len(triangles) - len(kept)} of "
+                      f"{len(triangles)} triangles (two corners within it; {collapsed / (total or 1.0):.0%} of the "
+                      "area), which add no outline normal"
+                      + ("; with none left, the lighting normals are used" if not len(kept) else "")
                       + ": is the tolerance larger than the mesh's smallest features?")
 
 
@@ -719,7 +728,7 @@ def _bake_set(
     groups, _ = weld_positions(points, options.weld_tolerance, all_triangles if options.weld_tolerance > 0 else None)
     if options.weld_tolerance > 0:  # a triangle the weld collapsed (two corners within it) adds no normal
         kept = kept_triangles(all_triangles, groups)
-        _warn_collapsed(prims, len(all_triangles), len(kept), options.weld_tolerance)
+        _warn_collapsed(prims, points, all_triangles, kept, options.weld_tolerance)
         all_triangles = kept
     world = outline_normals(points, all_triangles, groups, options.weighting, fallback)
     offsets = np.cumsum([0] + [p.vertex_count for p in prims])
