@@ -7,6 +7,7 @@ other types, numbers, out-of-range indices; keys deleted), and random JSON trees
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 import json
 import os
@@ -130,15 +131,16 @@ def _paths(value, path=()):
         yield from _paths(child, path + (key,))
 
 
-def _edit(gltf: dict, path: tuple, rng: random.Random) -> None:
-    """One edit at ``path``: the entry deleted (a dict's, 15%) or replaced by one of REPLACEMENTS."""
-    parent = gltf
+def _edit(root: dict, path: tuple, rng: random.Random, values: list = REPLACEMENTS) -> None:
+    """One edit at ``path`` under ``root``: the entry deleted (a dict's, 15%) or replaced by a fresh copy of one of
+    ``values`` (a copy: an edit inside it later cannot make a cycle)."""
+    parent = root
     for key in path[:-1]:
         parent = parent[key]
     if isinstance(parent, dict) and rng.random() < 0.15:
         del parent[path[-1]]
     else:
-        parent[path[-1]] = rng.choice(REPLACEMENTS)
+        parent[path[-1]] = copy.deepcopy(rng.choice(values))
 
 
 @settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -267,14 +269,7 @@ def test_mutated_toonprep_records_through_every_command_fail_in_one_line(rng_see
     for _ in range(edits):
         sites = [("extras",) + p for p in _paths(prim["extras"]["toonprep"], ("toonprep",))][1:]
         sites += [("attributes", name) for name in prim["attributes"] if name.startswith("_TOONPREP_")]
-        path = rng.choice(sites)
-        parent = prim
-        for key in path[:-1]:
-            parent = parent[key]
-        if isinstance(parent, dict) and rng.random() < 0.15:
-            del parent[path[-1]]
-        else:
-            parent[path[-1]] = json.loads(json.dumps(rng.choice(RECORD_VALUES)))  # a fresh copy: no cycles
+        _edit(prim, rng.choice(sites), rng, RECORD_VALUES)
     folder = tmp_path_factory.mktemp("fuzzrecord")
     source = folder / "f.glb"
     source.write_bytes(container.build_glb(gltf, binary))
